@@ -1,0 +1,1 @@
+"""Scripted demonstrators and the collection of their demonstrations."""
