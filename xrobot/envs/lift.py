@@ -3,8 +3,8 @@ a seeded, IK-sampled initial arm pose, the model fixes of :mod:`xrobot.envs.robo
 MuJoCo's silent state resets.
 
 ``XLift`` subclasses robosuite's ``Lift``, so robosuite registers it by name: the ``env_args`` JSON
-stored with every dataset rebuilds it with ``robosuite.make(**env_kwargs)`` once ``xrobot`` is
-imported, as robomimic's tools expect.
+stored with every dataset rebuilds it with ``robosuite.make(env_name, **env_kwargs)`` once
+``xrobot.envs.register()`` has run, as robomimic's tools expect.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from xrobot.envs.robots import (
 from xrobot.envs.tasks import block_xy, check_task
 from xrobot.errors import XRobotError
 
-__all__ = ["EnvSpec", "XLift", "make_env", "env_args", "make_env_from_args", "DEFAULT_HORIZON",
+__all__ = ["EnvSpec", "XLift", "register", "make_env", "env_args", "make_env_from_args", "DEFAULT_HORIZON",
            "HORIZONS", "INIT_EEF_BOX"]
 
 # Control steps (20 Hz) before an episode times out. OSC expert demonstrations last 55-70 steps;
@@ -68,6 +68,8 @@ class EnvSpec:
     """Camera used for video frames."""
     image_size: int = 256
     """Video frame width and height in pixels."""
+    model_fixes: bool = True
+    """Apply the robosuite 1.5.2 model fixes of ``xrobot.envs.robots`` (off only to reproduce the bugs)."""
 
     def validate(self) -> "EnvSpec":
         check_robot(self.robot)
@@ -95,6 +97,7 @@ def _robosuite_kwargs(spec: EnvSpec) -> dict[str, Any]:
         robots=spec.robot,
         controller_configs=_controller_config(spec.robot, spec.controller),
         task_id=int(spec.task_id),
+        model_fixes=bool(spec.model_fixes),
         has_renderer=False,
         has_offscreen_renderer=spec.render,
         render_camera=spec.camera,
@@ -111,17 +114,19 @@ def _robosuite_kwargs(spec: EnvSpec) -> dict[str, Any]:
     )
 
 
-def _lift_class():
-    """Define XLift lazily: importing robosuite costs seconds and prints warnings."""
+def register():
+    """Define (once) and return ``XLift``, registering it with robosuite by name. Lazy because
+    importing robosuite costs seconds and prints warnings."""
     global XLift
     if XLift is not None:
         return XLift
     from robosuite.environments.manipulation.lift import Lift
     from robosuite.utils.placement_samplers import UniformRandomSampler
 
-    class _XLift(Lift):
-        def __init__(self, task_id: int = 4, **kwargs):
+    class XLift(Lift):  # noqa: F811 (binds the module global; robosuite registers it by name)
+        def __init__(self, task_id: int = 4, model_fixes: bool = True, **kwargs):
             self.task_id = check_task(task_id)
+            self.model_fixes = model_fixes
             self._pose_rng = np.random.default_rng()
             self._ik = None
             self._unstable_at_start = 0
@@ -131,7 +136,8 @@ def _lift_class():
         # ---- model -------------------------------------------------------------------------
         def _load_model(self):
             super()._load_model()
-            self._apply_model_fixes()
+            if self.model_fixes:
+                self._apply_model_fixes()
             x, y = block_xy(self.task_id)
             self.placement_initializer = UniformRandomSampler(
                 name="CubeSampler",
@@ -149,9 +155,7 @@ def _lift_class():
             from robosuite.models.grippers import Robotiq85Gripper
 
             robot = self.robots[0]
-            gripper = robot.robot_model.grippers.get("right") if hasattr(robot.robot_model, "grippers") else None
-            gripper = gripper or robot.gripper.get("right")
-            if isinstance(gripper, Robotiq85Gripper):
+            if isinstance(robot.gripper["right"], Robotiq85Gripper):
                 for act in self.model.actuator.findall("position"):
                     if any(act.get("name", "").endswith(n) for n in ROBOTIQ_FINGER_ACTUATORS):
                         act.set("kp", str(ROBOTIQ_FINGER_KP))
@@ -196,6 +200,12 @@ def _lift_class():
         # ---- stepping ----------------------------------------------------------------------
         def step(self, action):
             obs, reward, done, info = super().step(action)
+            # After mj_step, positions (site_xpos, ...) are those computed *before* the last
+            # integration, so robosuite's observations lag the state by one substep (1.6e-4 m on
+            # the gripper). One mj_forward makes observations a function of the state, so that
+            # stored states replay exactly to stored observations.
+            self.sim.forward()
+            obs = self._get_observations(force_update=True)
             if (instability_count(self.sim.data._data) > self._unstable_at_start
                     or np.linalg.norm(self.cube_pos()[:2] - self.table_offset[:2]) > CUBE_ESCAPE_RADIUS):
                 self.unstable = True
@@ -228,8 +238,6 @@ def _lift_class():
             self.sim.forward()
             return self._get_observations(force_update=True)
 
-    _XLift.__name__ = _XLift.__qualname__ = "XLift"
-    XLift = _XLift
     return XLift
 
 
@@ -239,7 +247,7 @@ XLift = None
 def make_env(spec: EnvSpec | None = None, **overrides):
     """Build the Lift environment for ``spec`` (fields of :class:`EnvSpec` may be passed as keywords)."""
     spec = EnvSpec(**{**asdict(spec or EnvSpec()), **overrides}).validate()
-    cls = _lift_class()
+    cls = register()
     env = cls(**_robosuite_kwargs(spec))
     env._xrobot_spec = spec
     env._xrobot_image_size = spec.image_size
@@ -248,7 +256,7 @@ def make_env(spec: EnvSpec | None = None, **overrides):
 
 def env_args(spec: EnvSpec) -> dict:
     """robomimic-style ``env_args``: rebuilds the env with ``robosuite.make(env_name, **env_kwargs)``
-    after ``import xrobot.envs``; the ``xrobot`` entry rebuilds it with :func:`make_env`."""
+    after ``xrobot.envs.register()``; the ``xrobot`` entry rebuilds it with :func:`make_env`."""
     return {
         "env_name": "XLift",
         "type": 1,  # robomimic EnvType.ROBOSUITE_TYPE

@@ -1,0 +1,48 @@
+"""Shared fixtures: tiny synthetic episodes and one small real collection per session."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import numpy as np
+import pytest
+
+from xrobot.data import schema as S
+from xrobot.data.hdf5 import Episode
+from xrobot.envs.layout import PROPRIO_KEYS, StateLayout
+
+SYNTH_SIZES = {"robot0_joint_pos_cos": 3, "robot0_joint_pos_sin": 3, "robot0_joint_vel": 3,
+               "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2,
+               "robot0_gripper_qvel": 2, "cube_pos": 3, "cube_quat": 4, "gripper_to_cube_pos": 3}
+
+
+def synthetic_episode(task_id: int, attempt: int, length: int = 7, success: bool = True,
+                      rng=None) -> Episode:
+    rng = rng or np.random.default_rng(attempt)
+    obs = {k: rng.normal(size=(length, n)) for k, n in SYNTH_SIZES.items()}
+    return Episode(task_id=task_id, seed=0, attempt=attempt,
+                   actions=rng.uniform(-1, 1, size=(length, 4)).astype(np.float32),
+                   states=rng.normal(size=(length, 20)), rewards=np.zeros(length, np.float32),
+                   obs=obs, success=success, unstable=False, model_file="<mujoco/>",
+                   block_xy=(0.0, 0.0))
+
+
+def synthetic_header(robot: str = "Sawyer", controller: str = "osc") -> dict:
+    one = {k: np.zeros(n) for k, n in SYNTH_SIZES.items()}
+    return {S.FILE_ROBOT: robot, S.FILE_CONTROLLER: controller, S.FILE_SEED: 0,
+            S.ENV_ARGS: "{}", S.FILE_STATE_LAYOUT: StateLayout.from_obs(one).to_json(),
+            S.FILE_OBJECT_LAYOUT: StateLayout.from_obs(one, True).to_json(), S.FILE_VERSION: "test"}
+
+
+@pytest.fixture(scope="session")
+def small_collection(tmp_path_factory):
+    """A real UR5e OSC collection: 2 demos on each of tasks 0 and 4, with one video."""
+    from xrobot.demos.collect import CollectConfig, collect
+
+    out = tmp_path_factory.mktemp("demos") / "UR5e_osc.hdf5"
+    result = collect(CollectConfig(robot="UR5e", tasks=[0, 4], episodes=2, workers=1, seed=3,
+                                   out=str(out), video=1, video_size=128, progress=False))
+    return result

@@ -1,0 +1,105 @@
+"""End to end on a small real collection: layout, replay, resume, video, bad input."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from xrobot.data import schema as S
+from xrobot.data.hdf5 import DemoFile
+from xrobot.demos.collect import CollectConfig, collect
+from xrobot.envs.lift import make_env_from_args
+from xrobot.errors import XRobotError
+
+pytestmark = pytest.mark.sim
+
+
+def test_collection_layout_and_summary(small_collection):
+    res = small_collection
+    assert res.kept == {0: 2, 4: 2}
+    with DemoFile(res.path) as f:
+        assert f.robot == "UR5e" and f.controller == "osc"
+        assert f.count_by_task() == {0: 2, 4: 2}
+        attrs = f.attrs
+        assert json.loads(attrs[S.FILE_STATE_LAYOUT])["sizes"] == [6, 6, 6, 3, 4, 6, 6]
+        for name, g in f.iter_demos():
+            n = g.attrs[S.NUM_SAMPLES]
+            assert g[S.ACTIONS].shape == (n, 4) and np.all(np.abs(g[S.ACTIONS][()]) <= 1)
+            assert g[S.STATES].shape[0] == n and g[S.DONES][-1] == 1
+            assert g.attrs[S.MODEL_FILE].startswith("<mujoco")
+            assert 30 < n < 150
+    assert "expert success" in res.summary()
+
+
+def test_stored_states_replay_to_stored_observations(small_collection):
+    with DemoFile(small_collection.path) as f:
+        env = make_env_from_args(f.env_args)
+        for name, g in f.iter_demos():
+            env.set_task(int(g.attrs[S.DEMO_TASK]))
+            env.reset()
+            states = g[S.STATES][()]
+            for t in (0, len(states) // 2, len(states) - 1):
+                obs = env.set_state(states[t])
+                for key in ("robot0_eef_pos", "robot0_joint_pos_cos", "robot0_gripper_qpos", "cube_pos"):
+                    np.testing.assert_allclose(obs[key], g[S.OBS][key][t], atol=1e-8, err_msg=f"{name} {key} t={t}")
+
+
+def test_env_args_rebuild_with_robosuite_make(small_collection):
+    import robosuite
+
+    from xrobot.envs import register
+
+    register()
+    with DemoFile(small_collection.path) as f:
+        args = f.env_args
+    env = robosuite.make(args["env_name"], **args["env_kwargs"])
+    assert type(env).__name__ == "XLift" and env.robots[0].name == "UR5e"
+
+
+def test_video_is_h264(small_collection):
+    import av
+
+    assert len(small_collection.videos) == 1
+    with av.open(str(small_collection.videos[0])) as c:
+        stream = c.streams.video[0]
+        assert stream.codec_context.name == "h264" and stream.width == 128
+        assert sum(1 for _ in c.decode(video=0)) > 30
+
+
+def test_resume_collects_only_what_is_missing(small_collection, tmp_path):
+    import shutil
+
+    path = tmp_path / "resume.hdf5"
+    shutil.copy(small_collection.path, path)
+    again = collect(CollectConfig(robot="UR5e", tasks=[0, 4], episodes=2, seed=3, out=str(path),
+                                  progress=False))
+    assert again.steps == 0 and again.kept == {0: 2, 4: 2}
+    more = collect(CollectConfig(robot="UR5e", tasks=[4], episodes=3, seed=3, out=str(path),
+                                 progress=False))
+    assert more.kept == {4: 3}
+    with DemoFile(path) as f:
+        assert f.count_by_task() == {0: 2, 4: 3}
+        attempts = sorted(int(g.attrs[S.DEMO_ATTEMPT]) for _, g in f.iter_demos([4]))
+        assert len(set(attempts)) == 3  # the resumed run continued with fresh attempts
+
+
+def test_existing_file_of_another_robot_is_refused(small_collection):
+    with pytest.raises(XRobotError, match="robot 'UR5e', not 'Sawyer'"):
+        collect(CollectConfig(robot="Sawyer", tasks=[0], episodes=1, out=str(small_collection.path),
+                              progress=False))
+    with DemoFile(small_collection.path) as f:  # and nothing was lost
+        assert f.count_by_task() == {0: 2, 4: 2}
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"robot": "Robby"}, "unknown robot 'Robby'; valid choices: Sawyer, UR5e"),
+    ({"tasks": "0,9"}, "task id 9 out of range"),
+    ({"controller": "torque"}, "unknown controller 'torque'; valid choices: osc, joint"),
+    ({"episodes": -1}, "--episodes must be >= 0"),
+    ({"out": "/proc/nope/demos.hdf5"}, "cannot create directory|not writable"),
+])
+def test_bad_input(kwargs, match):
+    cfg = CollectConfig(**{"robot": "UR5e", "tasks": [0], "episodes": 1, **kwargs})
+    with pytest.raises(XRobotError, match=match):
+        collect(cfg)

@@ -1,0 +1,78 @@
+"""The robosuite 1.5.2 problems the Lift domain works around, each reproduced and fixed."""
+
+import numpy as np
+import pytest
+
+from xrobot.demos.collect import run_episode
+from xrobot.envs import make_env
+from xrobot.envs.lift import EnvSpec, INIT_EEF_BOX
+from xrobot.envs.robots import ROBOTIQ_FINGER_KP
+
+pytestmark = pytest.mark.sim
+
+
+def _contact_bodies(env):
+    m, d = env.sim.model._model, env.sim.data._data
+    return {tuple(sorted((m.body(m.geom_bodyid[d.contact[i].geom1]).name,
+                          m.body(m.geom_bodyid[d.contact[i].geom2]).name))) for i in range(d.ncon)}
+
+
+@pytest.mark.parametrize("fixes", [True, False])
+def test_ur5e_robotiq_finger_gain(fixes):
+    spec = EnvSpec(robot="UR5e", model_fixes=fixes).validate()
+    env = make_env(spec)
+    m = env.sim.model._model
+    kp = {m.actuator(a).name: m.actuator_gainprm[a, 0] for a in range(m.nu) if "finger" in m.actuator(a).name}
+    assert set(kp.values()) == {ROBOTIQ_FINGER_KP if fixes else 20.0}
+    successes = [run_episode(spec, 4, attempt, seed=0, env=env).success for attempt in range(2)]
+    # at robosuite's kp=20 the fingers stall open and the cube slips out; kp=100 holds it
+    assert successes == ([True, True] if fixes else [False, False])
+
+
+@pytest.mark.parametrize("fixes", [True, False])
+def test_sawyer_link0_base_contact(fixes):
+    env = make_env(robot="Sawyer", model_fixes=fixes)
+    env.reset(seed=0)
+    touching = ("robot0_right_arm_base_link", "robot0_right_l0") in _contact_bodies(env)
+    assert touching == (not fixes)
+
+
+def test_instability_is_detected_and_cleared_by_reset():
+    env = make_env(robot="UR5e")
+    env.reset(seed=0)
+    env.sim.data.qvel[:] = 1e12  # guaranteed "Nan, Inf or huge value in QACC"
+    _, _, _, info = env.step(np.zeros(env.action_dim))
+    assert info["unstable"] and env.unstable
+    env.reset(seed=1)
+    assert not env.unstable
+    _, _, _, info = env.step(np.zeros(env.action_dim))
+    assert not info["unstable"]
+
+
+@pytest.mark.parametrize("robot,dim", [("Sawyer", 32), ("UR5e", 37)])
+def test_state_dims_and_seeded_start(robot, dim):
+    env = make_env(robot=robot)
+    obs = env.reset(seed=11)
+    assert env.state_layout(obs).dim == dim
+    assert env.state_layout(obs, object_state=True).dim == dim + 10
+    start = obs["robot0_eef_pos"] - env.table_offset
+    lo, hi = INIT_EEF_BOX
+    assert np.all(start >= lo - 2e-3) and np.all(start <= hi + 2e-3)
+    again = env.reset(seed=11)["robot0_eef_pos"]
+    np.testing.assert_allclose(again, obs["robot0_eef_pos"], atol=1e-9)
+    assert np.linalg.norm(env.reset(seed=12)["robot0_eef_pos"] - again) > 1e-3
+
+
+def test_same_seed_same_start_on_both_robots():
+    starts = [make_env(robot=r).reset(seed=5)["robot0_eef_pos"] for r in ("Sawyer", "UR5e")]
+    np.testing.assert_allclose(starts[0], starts[1], atol=2e-3)
+
+
+@pytest.mark.parametrize("task", [0, 8])
+def test_cube_at_task_position(task):
+    from xrobot.envs.tasks import block_xy
+
+    env = make_env(robot="UR5e", task_id=4)
+    env.set_task(task)
+    env.reset(seed=0)
+    np.testing.assert_allclose(env.cube_pos()[:2] - env.table_offset[:2], block_xy(task), atol=1e-6)

@@ -1,0 +1,92 @@
+import h5py
+import numpy as np
+import pytest
+
+from conftest import synthetic_episode, synthetic_header
+from xrobot.data import schema as S
+from xrobot.data.dataset import load_demo_arrays
+from xrobot.data.hdf5 import DemoFile, DemoWriter
+from xrobot.errors import XRobotError
+
+
+def test_layout_is_robomimic(tmp_path):
+    path = tmp_path / "d.hdf5"
+    with DemoWriter(path, synthetic_header()) as w:
+        for i, k in enumerate([0, 0, 3]):
+            w.add(synthetic_episode(k, i, length=5 + i))
+    with h5py.File(path, "r") as f:
+        assert f["data"].attrs["total"] == 5 + 6 + 7
+        assert set(f["data"].keys()) == {"demo_0", "demo_1", "demo_2"}
+        g = f["data/demo_2"]
+        assert g.attrs["num_samples"] == 7 and g["actions"].shape == (7, 4)
+        assert g["dones"][()].tolist() == [0] * 6 + [1]
+        assert "model_file" in g.attrs and g.attrs["task_id"] == 3
+        assert [n.decode() for n in f["mask/task_0"][()]] == ["demo_0", "demo_1"]
+        assert [n.decode() for n in f["mask/task_3"][()]] == ["demo_2"]
+        assert g["obs/robot0_eef_pos"].shape == (7, 3)
+
+
+def test_reopen_with_other_robot_or_controller_is_refused(tmp_path):
+    path = tmp_path / "d.hdf5"
+    DemoWriter(path, synthetic_header("Sawyer", "osc")).close()
+    with pytest.raises(XRobotError, match="robot 'Sawyer', not 'UR5e'"):
+        DemoWriter(path, synthetic_header("UR5e", "osc"))
+    with pytest.raises(XRobotError, match="controller 'osc', not 'joint'"):
+        DemoWriter(path, synthetic_header("Sawyer", "joint"))
+
+
+def test_incomplete_demo_is_dropped_on_reopen(tmp_path):
+    path = tmp_path / "d.hdf5"
+    with DemoWriter(path, synthetic_header()) as w:
+        w.add(synthetic_episode(0, 0))
+        w.add(synthetic_episode(1, 1))
+    # simulate a kill after the datasets were written but before the demo was marked complete
+    with h5py.File(path, "a") as f:
+        del f["data/demo_1"].attrs[S.DEMO_COMPLETE]
+    with DemoWriter(path, synthetic_header()) as w:
+        assert w.demo_names() == ["demo_0"]
+        assert w.count_by_task() == {0: 1}
+        assert w.data.attrs["total"] == 7
+        assert "task_1" not in w.f["mask"]
+        assert w.add(synthetic_episode(1, 2)) == "demo_1"
+
+
+def test_stats_survive_reopen(tmp_path):
+    path = tmp_path / "d.hdf5"
+    with DemoWriter(path, synthetic_header()) as w:
+        w.record_attempt(synthetic_episode(2, 0, success=False))
+        ep = synthetic_episode(2, 1)
+        w.record_attempt(ep)
+        w.add(ep)
+    with DemoFile(path) as f:
+        st = f.stats()[2]
+        assert (st.attempts, st.failures, st.last_attempt) == (2, 1, 1)
+
+
+def test_load_demo_arrays(tmp_path):
+    path = tmp_path / "d.hdf5"
+    eps = [synthetic_episode(k, i, length=4 + i) for i, k in enumerate([0, 1, 0, 2])]
+    with DemoWriter(path, synthetic_header()) as w:
+        for ep in eps:
+            w.add(ep)
+    arr = load_demo_arrays(path, tasks=[0, 2])
+    assert arr.num_episodes == 3 and len(arr) == 4 + 6 + 7
+    assert arr.states.shape[1] == arr.layout.dim == 20
+    np.testing.assert_array_equal(arr.actions[:4], eps[0].actions)
+    np.testing.assert_array_equal(arr.next_states[:3], arr.states[1:4])
+    assert arr.tasks.tolist() == [0] * 4 + [0] * 6 + [2] * 7
+    one = load_demo_arrays(path, tasks=[0], max_demos_per_task=1)
+    assert one.num_episodes == 1 and len(one) == 4
+    sub = arr.select_tasks([2])
+    assert sub.episode_starts.tolist() == [0] and len(sub) == 7
+    assert load_demo_arrays(path, object_state=True).states.shape[1] == 30
+    with pytest.raises(XRobotError, match="no demos of tasks"):
+        load_demo_arrays(path, tasks=[5])
+
+
+def test_not_a_demo_file(tmp_path):
+    with pytest.raises(XRobotError, match="does not exist"):
+        DemoFile(tmp_path / "missing.hdf5")
+    (tmp_path / "junk.hdf5").write_text("not hdf5")
+    with pytest.raises(XRobotError, match="cannot read"):
+        DemoFile(tmp_path / "junk.hdf5")

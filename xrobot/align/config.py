@@ -1,0 +1,161 @@
+"""Hyper-parameters of the alignment method, with the paper's presets (App. C.3)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from xrobot.errors import XRobotError, bad_choice
+
+__all__ = ["AlignConfig", "METHODS", "ACTIVATIONS", "ALIGN_LOSSES", "ADV_FORMS", "DEVICES",
+           "PRESETS"]
+
+METHODS = ("ours", "ours-s")
+ACTIVATIONS = ("relu", "mish")
+ALIGN_LOSSES = ("adversarial",)  # "mmd" is the planned second entry
+ADV_FORMS = ("confusion", "minimax")
+DEVICES = ("auto", "cpu", "cuda")
+PRESETS = ("paper", "maze-d", "maze-mr")
+
+
+@dataclass
+class AlignConfig:
+    """Everything that defines a model and its two training phases.
+
+    The defaults are the paper's Maze2D settings (App. C.3). A config is plain data: it is saved
+    inside every checkpoint (:meth:`to_dict`) and rebuilt from it (:meth:`from_dict`).
+    """
+
+    method: str = "ours"
+    """``"ours"``: the decoder sees only the latent action; ``"ours-s"``: it also sees the raw
+    (normalised) state of its domain, so domain-specific detail need not pass through ``z``."""
+
+    lam: float = 0.5
+    """Weight lambda of the adversarial term in eq. (2); 0 turns alignment into plain multi-domain BC."""
+
+    hidden: int = 256
+    """Units in every hidden layer of encoder, policy and decoder."""
+
+    enc_layers: int = 3
+    """Hidden layers of the state encoder phi (the first one is per-domain, see models.py)."""
+
+    policy_layers: int = 5
+    """Hidden layers of the common policy pi."""
+
+    dec_layers: int = 3
+    """Hidden layers of the action decoder psi^-1 (the first one is per-domain)."""
+
+    latent_dim: int = 256
+    """Size of the latent state z and of the latent action a_z."""
+
+    activation: str = "relu"
+    """Hidden-layer non-linearity: ``"relu"`` (Maze2D) or ``"mish"`` (Maze-D, Maze-MR)."""
+
+    tanh_components: bool = False
+    """Tanh on the last layer of encoder and policy too (the paper's Maze-D/MR variant). The
+    decoder always ends in tanh, because actions live in [-1, 1]."""
+
+    lr: float = 1e-4
+    """Adam learning rate, used by all optimisers (model, discriminator, adaptation)."""
+
+    batch_size: int = 256
+    """Samples per optimisation step; in alignment split evenly over the domains."""
+
+    align_epochs: int = 20
+    """Epochs of the alignment phase (an epoch is one pass over the largest domain's data)."""
+
+    adapt_epochs: int = 20
+    """Epochs of the adaptation phase (passes over the source domain's target-task data)."""
+
+    disc_hidden: int = 256
+    """Units in each hidden layer of the domain discriminator q."""
+
+    disc_layers: int = 2
+    """Hidden layers of the discriminator. The paper does not give them; two layers of 256 units
+    is enough to separate unaligned latents (accuracy ~1 at lam=0) without overpowering the encoder."""
+
+    task_conditioned_disc: bool = True
+    """Feed the task id (one-hot) to the discriminator, aligning per task (paper B.3)."""
+
+    use_bc: bool = True
+    """Train with the BC term; ``False`` is the adversarial-only ablation (paper Table 4)."""
+
+    align_loss: str = "adversarial"
+    """The distribution-matching term. Only ``"adversarial"`` exists; the field is kept so that
+    other terms (e.g. ``"mmd"``) can be added without changing the checkpoint format."""
+
+    adv_form: str = "confusion"
+    """How the encoder fools the discriminator. ``"confusion"``: cross-entropy of q(.|z) to the
+    uniform distribution, minimal exactly when H(D|z) is maximal (eq. 1); ``"minimax"``: eq. (2)
+    literally, minimise E[log q(d|z)]. See :mod:`xrobot.align.losses` for why confusion is default."""
+
+    seed: int = 0
+    """Seed of weight initialisation (via seed_everything) and of batch sampling."""
+
+    device: str = "auto"
+    """``"auto"`` (cuda when available, else cpu), ``"cpu"`` or ``"cuda"``."""
+
+    max_steps_per_epoch: int | None = None
+    """Cap on optimisation steps per epoch (for smoke runs); ``None`` runs full epochs."""
+
+    _PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
+        "paper": {},
+        # App. C.3: Maze-D keeps the Maze2D layer counts but widens to 512, Mish + Tanh components.
+        "maze-d": dict(activation="mish", hidden=512, latent_dim=512, lr=2e-4, batch_size=512,
+                       align_epochs=40, adapt_epochs=40, tanh_components=True),
+        "maze-mr": dict(activation="mish", hidden=512, latent_dim=512, lr=2e-4, batch_size=512,
+                        align_epochs=40, adapt_epochs=40, tanh_components=True,
+                        enc_layers=4, policy_layers=6, dec_layers=4),
+    }
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> "AlignConfig":
+        """The named preset (``"paper"``, ``"maze-d"``, ``"maze-mr"``), with ``overrides`` applied."""
+        if name not in cls._PRESETS:
+            raise bad_choice("preset", name, PRESETS)
+        return cls.from_dict({**cls._PRESETS[name], **overrides})
+
+    def validate(self) -> "AlignConfig":
+        """Raise :class:`XRobotError` naming the first bad field; return ``self`` when all are valid."""
+        for name, value, choices in (("method", self.method, METHODS),
+                                     ("activation", self.activation, ACTIVATIONS),
+                                     ("align_loss", self.align_loss, ALIGN_LOSSES),
+                                     ("adv_form", self.adv_form, ADV_FORMS),
+                                     ("device", self.device, DEVICES)):
+            if value not in choices:
+                raise bad_choice(name, value, choices)
+        for name in ("hidden", "enc_layers", "policy_layers", "dec_layers", "latent_dim",
+                     "batch_size", "disc_hidden", "disc_layers"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise XRobotError(f"{name} must be a positive integer, got {value!r}")
+        for name in ("align_epochs", "adapt_epochs"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise XRobotError(f"{name} must be a non-negative integer, got {value!r}")
+        if self.max_steps_per_epoch is not None and (
+                not isinstance(self.max_steps_per_epoch, int) or self.max_steps_per_epoch < 1):
+            raise XRobotError(f"max_steps_per_epoch must be None or a positive integer, "
+                              f"got {self.max_steps_per_epoch!r}")
+        if not self.lam >= 0:  # also rejects NaN
+            raise XRobotError(f"lam must be >= 0, got {self.lam!r}")
+        if not self.lr > 0:
+            raise XRobotError(f"lr must be > 0, got {self.lr!r}")
+        if not self.use_bc and self.lam == 0:
+            raise XRobotError("use_bc=False with lam=0 leaves nothing to train; set lam > 0")
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict of every field."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "AlignConfig":
+        """Inverse of :meth:`to_dict`; unknown keys are an error (a typo must not pass silently)."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise XRobotError(f"unknown AlignConfig field(s) {', '.join(unknown)}; "
+                              f"valid fields: {', '.join(sorted(known))}")
+        return cls(**data)
