@@ -46,6 +46,88 @@ def _cmd_collect(args) -> int:
     return 130 if result.interrupted else 0
 
 
+QUICK = {"demos": 10, "align_epochs": 3, "adapt_epochs": 3, "max_steps_per_epoch": 150,
+         "episodes": 5, "video": 2}
+
+
+def _add_transfer(sub) -> None:
+    from xrobot.transfer import METHODS
+
+    p = sub.add_parser("transfer", help="align, adapt and evaluate zero-shot on the target robot",
+                       description="Zero-shot transfer of one Block Lifting task from --src to --tgt: "
+                                   "collects missing demos, aligns on the eight proxy tasks of both "
+                                   "robots, adapts on the source robot's target-task demos, evaluates "
+                                   "on the target robot, writes a run directory with a report.")
+    p.add_argument("--src", default="Sawyer", help="source robot (default Sawyer)")
+    p.add_argument("--tgt", default="UR5e", help="target robot (default UR5e)")
+    p.add_argument("--target-task", type=int, default=4, help="task id 0-8 to transfer (default 4)")
+    p.add_argument("--method", default="ours-s", help=f"one of {', '.join(METHODS)} (default ours-s)")
+    p.add_argument("--lam", type=float, default=0.5, help="adversarial weight lambda (default 0.5)")
+    p.add_argument("--demos", type=int, default=None, help="demos per task per robot (default 600)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default 50)")
+    p.add_argument("--video", type=int, default=None, metavar="N", help="videos of the first N episodes (default all)")
+    p.add_argument("--no-video", action="store_true", help="record no video")
+    p.add_argument("--out", default=None, help="run directory (default runs/<name>)")
+    p.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    p.add_argument("--controller", default="osc", help="osc or joint")
+    p.add_argument("--data-dir", default="data", help="where demo files live (default data/)")
+    p.add_argument("--workers", type=int, default=1, help="collection workers for missing demos")
+    p.add_argument("--preset", default="paper", help="model/optimiser preset (default paper)")
+    p.add_argument("--align-epochs", type=int, default=None)
+    p.add_argument("--adapt-epochs", type=int, default=None)
+    p.add_argument("--max-steps-per-epoch", type=int, default=None)
+    p.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the task id")
+    p.add_argument("--quick", action="store_true",
+                   help="small defaults for a first run: " + ", ".join(f"{k}={v}" for k, v in QUICK.items()))
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_cmd_transfer)
+
+
+def _cmd_transfer(args) -> int:
+    from xrobot.transfer import TransferConfig, run_transfer, summary_text
+
+    base = dict(QUICK) if args.quick else {}
+    given = {"demos": args.demos, "align_epochs": args.align_epochs, "adapt_epochs": args.adapt_epochs,
+             "max_steps_per_epoch": args.max_steps_per_epoch, "episodes": args.episodes,
+             "video": 0 if args.no_video else args.video}
+    base.update({k: v for k, v in given.items() if v is not None})
+    cfg = TransferConfig(src=args.src, tgt=args.tgt, target_task=args.target_task, method=args.method,
+                         lam=args.lam, seed=args.seed, out=args.out, device=args.device,
+                         controller=args.controller, data_dir=args.data_dir, workers=args.workers,
+                         preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
+                         progress=not args.no_progress, **base)
+    metrics = run_transfer(cfg)
+    print(summary_text(metrics))
+    print(f"run directory: {cfg.out}  (report: {cfg.out}/report.html)")
+    return 0
+
+
+def _add_evaluate(sub) -> None:
+    p = sub.add_parser("evaluate", help="re-evaluate a run directory's checkpoint",
+                       description="Evaluate a transfer run from its directory alone.")
+    p.add_argument("run_dir")
+    p.add_argument("--robot", default=None, help="robot to run on (default: the run's target robot)")
+    p.add_argument("--task", type=int, default=None, help="task id (default: the run's target task)")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--video", type=int, default=None, metavar="N", help="videos of the first N episodes (default all)")
+    p.add_argument("--no-video", action="store_true")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args) -> int:
+    from xrobot.transfer import evaluate_run
+
+    res = evaluate_run(args.run_dir, robot=args.robot, task=args.task, episodes=args.episodes,
+                       video=0 if args.no_video else args.video, seed=args.seed,
+                       progress=not args.no_progress)
+    print(f"{res.robot} task {res.task_id}: success rate {res.success_rate:.3f} over "
+          f"{len(res.stable)} stable episodes ({res.num_unstable} unstable) in {res.seconds:.1f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from xrobot import __version__
 
@@ -53,6 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"xrobot {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_collect(sub)
+    _add_transfer(sub)
+    _add_evaluate(sub)
     return parser
 
 

@@ -1,0 +1,44 @@
+"""The two process-wide choices, each made in exactly one place: the seed and the device."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import torch
+
+from xrobot.errors import XRobotError, bad_choice
+
+__all__ = ["seed_everything", "resolve_device"]
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python's, NumPy's and torch's (CPU and all CUDA devices) global generators.
+
+    On CPU, seeding before building a model and calling :func:`~xrobot.align.train.align` /
+    :func:`~xrobot.align.train.adapt` (which seed themselves from ``cfg.seed``) makes a run
+    bit-identical for a fixed thread count. On CUDA runs are close but not bit-identical unless
+    the caller also enables ``torch.use_deterministic_algorithms`` (we do not flip that global
+    switch here: it slows or breaks unrelated code in the same process).
+    """
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+        raise XRobotError(f"seed must be an integer, got {seed!r}")
+    random.seed(int(seed))
+    np.random.seed(int(seed) % 2**32)
+    torch.manual_seed(int(seed))  # also seeds every CUDA device
+
+
+def resolve_device(device: str | torch.device = "auto") -> torch.device:
+    """``"auto"`` -> cuda when available else cpu; ``"cuda"`` without a GPU is an error."""
+    if isinstance(device, torch.device):
+        device = str(device)
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device == "cpu":
+        return torch.device("cpu")
+    if device == "cuda" or device.startswith("cuda:"):
+        if not torch.cuda.is_available():
+            raise XRobotError(f"device {device!r} requested but no CUDA GPU is available; "
+                              f"use 'cpu' or 'auto'")
+        return torch.device(device)
+    raise bad_choice("device", device, ("auto", "cpu", "cuda"))

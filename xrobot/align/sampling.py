@@ -1,0 +1,40 @@
+"""Mini-batch index streams: epochs without replacement, balanced across domains of unequal size."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["IndexStream", "steps_per_epoch"]
+
+
+class IndexStream:
+    """An endless stream of index batches over ``range(n)``, one fresh permutation per pass.
+
+    Batches are always full: when a pass runs out mid-batch, the batch is completed from the next
+    permutation. So a domain smaller than the largest one simply cycles through its data more often
+    within an alignment epoch, while every sample of a pass is seen exactly once.
+    """
+
+    def __init__(self, n: int, batch: int, rng: np.random.Generator):
+        self.n, self.batch, self.rng = int(n), int(batch), rng
+        self._perm = rng.permutation(self.n)
+        self._pos = 0
+
+    def next(self) -> np.ndarray:
+        parts, need = [], self.batch
+        while need:
+            if self._pos == self.n:
+                self._perm, self._pos = self.rng.permutation(self.n), 0
+            take = min(need, self.n - self._pos)
+            parts.append(self._perm[self._pos:self._pos + take])
+            self._pos += take
+            need -= take
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def steps_per_epoch(n: int, batch: int, cap: int | None = None) -> int:
+    """Steps for one pass over ``n`` samples in batches of ``batch`` (last one completed), capped."""
+    steps = max(1, math.ceil(n / batch))
+    return steps if cap is None else min(steps, cap)

@@ -1,0 +1,240 @@
+"""The method's two training phases (paper Fig. 3), as plain, readable loops.
+
+``align``: on proxy-task data of every domain, minimise ``L_BC + lam * L_adv`` over encoder, policy
+and decoder while the discriminator learns to tell the domains apart (eq. 2).
+``adapt``: with encoder, decoder and discriminator frozen, train only the common policy by BC on
+the source domain's target-task data (Sec. 4.2).
+
+Both take *normalised* :class:`~xrobot.align.data.DomainData` (see ``Normalizer.apply``) and return
+a history: a dict of per-epoch lists. ``progress``, if given, is called after every epoch with that
+epoch's row (a dict with ``phase``, ``epoch``, ``epochs`` and the metrics).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from typing import Callable, Iterator
+
+import numpy as np
+import torch
+from torch import nn
+
+from xrobot.align.config import AlignConfig
+from xrobot.align.data import DomainData
+from xrobot.align.losses import (adversarial_loss, bc_loss, discriminator_accuracy,
+                                 discriminator_loss)
+from xrobot.align.models import LatentPolicyModel
+from xrobot.align.runtime import resolve_device, seed_everything
+from xrobot.align.sampling import IndexStream, steps_per_epoch
+from xrobot.errors import XRobotError
+
+__all__ = ["align", "adapt", "frozen", "Progress", "History"]
+
+Progress = Callable[[dict], None]
+History = dict[str, list[float]]
+
+ALIGN_METRICS = ("bc_loss", "adv_loss", "disc_loss", "disc_accuracy")
+
+
+@contextlib.contextmanager
+def frozen(*modules: nn.Module) -> Iterator[None]:
+    """``requires_grad=False`` on every parameter of ``modules`` inside the block, restored after.
+
+    Gradients still flow *through* frozen modules to their inputs (what the encoder needs from the
+    discriminator, and the policy from the decoder); only their own weights get no gradient.
+    """
+    params = [p for m in modules for p in m.parameters()]
+    before = [p.requires_grad for p in params]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p, flag in zip(params, before):
+            p.requires_grad_(flag)
+
+
+class _Tensors:
+    """One domain's arrays as tensors on the training device (uploaded once, indexed per step)."""
+
+    def __init__(self, data: DomainData, device: torch.device):
+        self.domain = data.domain
+        self.n = len(data)
+        self.states = torch.from_numpy(data.states).to(device)
+        self.actions = torch.from_numpy(data.actions).to(device)
+        self.tasks = torch.from_numpy(data.tasks).to(device)
+
+
+def _check_data(model: LatentPolicyModel, data: DomainData) -> None:
+    d = data.domain
+    if not 0 <= d < model.num_domains:
+        raise XRobotError(f"data of domain {d} but the model has domains 0..{model.num_domains - 1}")
+    if data.state_dim != model.state_dims[d] or data.action_dim != model.action_dims[d]:
+        raise XRobotError(f"domain {d}: data has state/action sizes {data.state_dim}/"
+                          f"{data.action_dim}, the model {model.state_dims[d]}/"
+                          f"{model.action_dims[d]}")
+    if data.tasks.max() >= model.num_tasks:
+        raise XRobotError(f"domain {d}: task id {int(data.tasks.max())} out of range; the model "
+                          f"has tasks 0..{model.num_tasks - 1}")
+    if not (np.isfinite(data.states).all() and np.isfinite(data.actions).all()):
+        raise XRobotError(f"domain {d}: states or actions contain NaN/inf")
+    worst = float(np.abs(data.actions).max())
+    if worst > 1.0 + 1e-6:
+        # The decoder ends in tanh: an action outside [-1, 1] cannot be reproduced, only chased.
+        raise XRobotError(f"domain {d}: actions must lie in [-1, 1] (decoder output is tanh); "
+                          f"found |a| = {worst:.3g}; clip or rescale them")
+
+
+def _finish_epoch(history: History, row: dict, progress: Progress | None) -> None:
+    for key, value in row.items():
+        if key != "phase":
+            history.setdefault(key, []).append(value)
+    if progress is not None:
+        progress(row)
+
+
+def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig | None = None,
+          progress: Progress | None = None) -> History:
+    """Alignment phase (paper Sec. 4.1): learn the shared latent space from proxy-task data.
+
+    Each step draws ``batch_size // D`` samples from *every* domain (balanced, because the domains'
+    datasets may differ in size and the discriminator must not learn the prior). One epoch is one
+    pass over the largest domain's data: ``ceil(N_max / (batch_size // D))`` steps (capped by
+    ``cfg.max_steps_per_epoch``); smaller domains cycle through their data more often.
+
+    One step, in order:
+      1. encode each domain's batch: ``z = phi(s, d)``;
+      2. discriminator step: cross-entropy of ``q(d | z.detach(), k)`` on the true domains;
+      3. model step on encoder + policy + decoder: ``L_BC + lam * L_adv``, where ``L_adv`` is the
+         encoder's adversarial term (``cfg.adv_form``, see :mod:`xrobot.align.losses`) through the
+         *updated* discriminator, whose weights are frozen for this step.
+
+    Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy`` (means over the epoch's steps;
+    accuracy is on each step's batch before the discriminator's update), ``steps, samples, wall_s,
+    samples_per_s`` (samples = state-action pairs through the model, all domains together).
+    """
+    cfg = (cfg or model.cfg).validate()
+    if not domains:
+        raise XRobotError("align needs the data of at least one domain")
+    ids = sorted(d.domain for d in domains)
+    if ids != list(range(model.num_domains)):
+        raise XRobotError(f"align needs exactly one DomainData per model domain "
+                          f"0..{model.num_domains - 1}, got domains {ids}")
+    for data in domains:
+        _check_data(model, data)
+
+    device = resolve_device(cfg.device)
+    seed_everything(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    model.to(device).train()
+    tensors = [_Tensors(d, device) for d in sorted(domains, key=lambda d: d.domain)]
+    per_domain = max(1, cfg.batch_size // len(tensors))
+    streams = [IndexStream(t.n, per_domain, rng) for t in tensors]
+    steps = steps_per_epoch(max(t.n for t in tensors), per_domain, cfg.max_steps_per_epoch)
+    dom_ids = torch.cat([torch.full((per_domain,), t.domain, dtype=torch.long, device=device)
+                         for t in tensors])
+
+    # Separate optimisers: the model's must never step the discriminator, and vice versa.
+    model_params = [p for name in ("encoder", "policy", "decoder")
+                    for p in model.component(name).parameters()]
+    opt = torch.optim.Adam(model_params, lr=cfg.lr)
+    disc_opt = torch.optim.Adam(model.discriminator.parameters(), lr=cfg.lr)
+    history: History = {}
+
+    for epoch in range(1, cfg.align_epochs + 1):
+        start = time.perf_counter()
+        sums = torch.zeros(len(ALIGN_METRICS), device=device)  # summed on device: one sync/epoch
+        for _ in range(steps):
+            batch = [(t, torch.from_numpy(s.next()).to(device)) for t, s in zip(tensors, streams)]
+            states = [t.states[i] for t, i in batch]
+            tasks = torch.cat([t.tasks[i] for t, i in batch])
+
+            # 1. latent states; the common policy and the discriminator see all domains at once.
+            z = torch.cat([model.encode(s, t.domain) for s, (t, _) in zip(states, batch)])
+
+            # 2. discriminator: learn to classify the domain of (detached) latents.
+            logits = model.discriminate(z.detach(), tasks)
+            d_loss = discriminator_loss(logits, dom_ids)
+            disc_opt.zero_grad(set_to_none=True)
+            d_loss.backward()
+            disc_opt.step()
+
+            # 3. encoder + policy + decoder: imitate, and fool the discriminator.
+            az = model.policy(z, tasks).split(per_domain)
+            bc = torch.stack([bc_loss(model.decode(a, t.domain, s), t.actions[i])
+                              for a, s, (t, i) in zip(az, states, batch)]).mean()
+            with frozen(model.discriminator):
+                if cfg.lam > 0:
+                    adv = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
+                else:  # still measured, so lam=0 runs report how separable their latents are
+                    with torch.no_grad():
+                        adv = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
+                loss = (bc if cfg.use_bc else 0.0) + cfg.lam * adv
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+
+            sums += torch.stack([bc.detach(), adv.detach(), d_loss.detach(),
+                                 discriminator_accuracy(logits, dom_ids)])
+        means = (sums / steps).tolist()
+        wall = time.perf_counter() - start
+        samples = steps * per_domain * len(tensors)
+        row = {"phase": "align", "epoch": epoch, "epochs": cfg.align_epochs,
+               **dict(zip(ALIGN_METRICS, means)), "steps": steps, "samples": samples,
+               "wall_s": wall, "samples_per_s": samples / wall}
+        _finish_epoch(history, row, progress)
+    return history
+
+
+def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None = None,
+          progress: Progress | None = None, task: int | None = None) -> History:
+    """Adaptation phase (paper Sec. 4.2): BC of the common policy alone on source-domain data.
+
+    ``source`` is the source domain's (normalised) data of the target task; with ``task`` given,
+    only that task's samples of ``source`` are used. Encoder, decoder and discriminator are frozen
+    (``requires_grad=False`` for the duration; their weights come out bit-identical) and the
+    policy gets a fresh Adam optimiser. Because the encoder is frozen, ``z = phi(s)`` is computed
+    once for the whole dataset instead of at every step.
+
+    One epoch is one pass over the data in batches of ``batch_size`` (capped by
+    ``max_steps_per_epoch``). Returns per-epoch ``bc_loss, steps, samples, wall_s, samples_per_s``.
+    """
+    cfg = (cfg or model.cfg).validate()
+    data = source.select_tasks(task) if task is not None else source
+    _check_data(model, data)
+
+    device = resolve_device(cfg.device)
+    seed_everything(cfg.seed)
+    rng = np.random.default_rng(cfg.seed + 1)  # a different stream from alignment's
+    model.to(device)
+    t = _Tensors(data, device)
+    batch = min(cfg.batch_size, t.n)
+    stream = IndexStream(t.n, batch, rng)
+    steps = steps_per_epoch(t.n, batch, cfg.max_steps_per_epoch)
+    opt = torch.optim.Adam(model.policy_net.parameters(), lr=cfg.lr)
+    history: History = {}
+
+    with frozen(model.encoder, model.decoder, model.discriminator):
+        model.eval()
+        model.policy_net.train()
+        with torch.no_grad():
+            z_all = torch.cat([model.encode(s, t.domain) for s in t.states.split(8192)])
+        for epoch in range(1, cfg.adapt_epochs + 1):
+            start = time.perf_counter()
+            total = torch.zeros((), device=device)
+            for _ in range(steps):
+                i = torch.from_numpy(stream.next()).to(device)
+                pred = model.decode(model.policy(z_all[i], t.tasks[i]), t.domain, t.states[i])
+                loss = bc_loss(pred, t.actions[i])
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += loss.detach()
+            wall = time.perf_counter() - start
+            row = {"phase": "adapt", "epoch": epoch, "epochs": cfg.adapt_epochs,
+                   "bc_loss": (total / steps).item(), "steps": steps, "samples": steps * batch,
+                   "wall_s": wall, "samples_per_s": steps * batch / wall}
+            _finish_epoch(history, row, progress)
+    model.train()
+    return history

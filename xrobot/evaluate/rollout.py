@@ -1,0 +1,165 @@
+"""Zero-shot evaluation: roll a policy out on a robot's Lift task, with off-screen video.
+
+Success is robosuite's own ``Lift._check_success`` (cube centre 4 cm above the table top); an
+episode ends at the first success or at the horizon (``xrobot.envs.lift.HORIZONS``: 150 control
+steps at 20 Hz for OSC, about twice the expert's episode length). Episodes in which MuJoCo reset
+the state for instability are reported as ``unstable`` and left out of the success rate (they are
+counted, and ``success_rate_all`` counts them as failures).
+
+Video: software EGL costs ~80 ms per 256x256 frame on this CPU, so by default frames are 192x192
+(~45 ms) and every second control step is drawn (10 fps of a 20 Hz episode), about 1.5 s of
+rendering per episode on top of ~0.5 s of simulation.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from xrobot.envs.layout import StateLayout
+from xrobot.envs.lift import EnvSpec, make_env
+from xrobot.errors import XRobotError
+
+__all__ = ["EvalConfig", "EpisodeResult", "EvalResult", "evaluate_policy", "eval_seed"]
+
+PolicyFn = Callable[[np.ndarray], np.ndarray]  # flat state [S] -> action [A]
+
+
+@dataclass
+class EvalConfig:
+    """How to evaluate."""
+
+    episodes: int = 50
+    """Rollouts on the target task."""
+    seed: int = 0
+    """Seed of the initial arm poses (a stream separate from the demonstrations')."""
+    video: int | None = None
+    """Record the first N episodes; None records every episode, 0 none."""
+    video_size: int = 192
+    """Video frame width and height (pixels)."""
+    frame_skip: int = 2
+    """Draw every k-th control step."""
+    horizon: int | None = None
+    """Step limit; None: the controller's default."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def validate(self) -> "EvalConfig":
+        if self.episodes < 1:
+            raise XRobotError(f"--episodes must be >= 1, got {self.episodes}")
+        if self.frame_skip < 1:
+            raise XRobotError(f"frame_skip must be >= 1, got {self.frame_skip}")
+        if self.video is not None and self.video < 0:
+            raise XRobotError(f"--video must be >= 0, got {self.video}")
+        return self
+
+
+@dataclass
+class EpisodeResult:
+    index: int
+    seed: int
+    success: bool
+    unstable: bool
+    length: int
+    video: str | None = None
+
+
+@dataclass
+class EvalResult:
+    robot: str
+    task_id: int
+    episodes: list[EpisodeResult] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def stable(self) -> list[EpisodeResult]:
+        return [e for e in self.episodes if not e.unstable]
+
+    @property
+    def success_rate(self) -> float:
+        """Successes over the episodes that stayed physically stable."""
+        stable = self.stable
+        return float(np.mean([e.success for e in stable])) if stable else float("nan")
+
+    @property
+    def success_rate_all(self) -> float:
+        return float(np.mean([e.success and not e.unstable for e in self.episodes]))
+
+    @property
+    def num_unstable(self) -> int:
+        return sum(e.unstable for e in self.episodes)
+
+    def to_dict(self) -> dict:
+        return {"robot": self.robot, "task_id": self.task_id, "success_rate": self.success_rate,
+                "success_rate_all": self.success_rate_all, "num_episodes": len(self.episodes),
+                "num_unstable": self.num_unstable, "seconds": self.seconds,
+                "episodes": [asdict(e) for e in self.episodes]}
+
+
+def eval_seed(seed: int, task_id: int, index: int) -> int:
+    """Initial-pose seed of evaluation episode ``index``; spawn key 1 keeps it apart from the
+    demonstration seeds of ``xrobot.demos.collect.episode_seed``."""
+    return int(np.random.SeedSequence([seed, task_id, index], spawn_key=(1,)).generate_state(1)[0])
+
+
+def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: EvalConfig,
+                    video_dir: str | Path | None = None, label: str = "") -> EvalResult:
+    """Roll ``policy`` out ``cfg.episodes`` times on ``spec``'s robot and task."""
+    from tqdm import tqdm
+
+    cfg.validate()
+    n_video = cfg.episodes if cfg.video is None else min(cfg.video, cfg.episodes)
+    render = n_video > 0 and video_dir is not None
+    spec = EnvSpec(**{**asdict(spec), "render": render, "image_size": cfg.video_size,
+                      "horizon": cfg.horizon or spec.horizon}).validate()
+    env = make_env(spec)
+    result = EvalResult(spec.robot, spec.task_id)
+    t0 = time.time()
+    bar = tqdm(range(cfg.episodes), desc=f"evaluate {spec.robot} task {spec.task_id}", unit="ep",
+               disable=not cfg.progress, file=sys.stderr)
+    for i in bar:
+        seed = eval_seed(cfg.seed, spec.task_id, i)
+        obs = env.reset(seed=seed)
+        got = StateLayout.from_obs(obs, object_state=any(k.startswith("cube") for k in layout.keys))
+        if got != layout:
+            raise XRobotError(f"{spec.robot}'s state layout {got.sizes} does not match the policy's "
+                              f"{layout.sizes}; was the policy trained for another robot?")
+        record = render and i < n_video
+        frames, success, steps = [], False, 0
+        for t in range(spec.horizon):
+            if record and t % cfg.frame_skip == 0:
+                frames.append(env.render_frame())
+            action = np.asarray(policy(layout.flatten(obs)), dtype=np.float64)
+            obs, _, _, info = env.step(np.clip(action, -1.0, 1.0))
+            steps = t + 1
+            if info["unstable"]:
+                break
+            if info["success"]:
+                success = True
+                break
+        ep = EpisodeResult(i, seed, success and not env.unstable, env.unstable, steps)
+        if record:
+            from xrobot.video import caption, write_mp4
+
+            frames.append(env.render_frame())
+            verdict = "UNSTABLE" if ep.unstable else ("SUCCESS" if ep.success else "fail")
+            color = (255, 200, 0) if ep.unstable else ((80, 255, 80) if ep.success else (255, 90, 90))
+            text = f"{label}{spec.robot} task {spec.task_id} ep {i} {verdict}"
+            # the verdict shows from the last ~1.5 s on; earlier frames carry the episode index
+            marked = [caption(f, text if j >= len(frames) - 15 else f"{label}{spec.robot} task {spec.task_id} ep {i}",
+                              color if j >= len(frames) - 15 else (255, 255, 255))
+                      for j, f in enumerate(frames)]
+            path = write_mp4(Path(video_dir) / f"{spec.robot}_task{spec.task_id}_ep{i:03d}.mp4", marked,
+                             fps=spec.control_freq / cfg.frame_skip)
+            ep.video = str(path)
+        result.episodes.append(ep)
+        bar.set_postfix(success=f"{result.success_rate:.2f}")
+    bar.close()
+    env.close()
+    result.seconds = time.time() - t0
+    return result

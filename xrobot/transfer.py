@@ -1,0 +1,373 @@
+"""``xrobot transfer``: collect what is missing, align, adapt, evaluate zero-shot, report.
+
+A run directory holds everything about one run:
+
+    config.json        the resolved TransferConfig and AlignConfig
+    status.json        "running" / "complete" / "interrupted" / "failed", with the phases done
+    checkpoint.pt      self-contained: weights, configs, normalisation, env metadata
+    metrics.json       success rate with its episodes, losses per epoch, discriminator accuracy,
+                       wall time per phase, training throughput
+    videos/            one mp4 per evaluated rollout
+    report.html        summary table, loss curves, videos
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from xrobot import __version__
+from xrobot.envs.robots import check_controller, check_robot
+from xrobot.envs.tasks import NUM_TASKS, check_task
+from xrobot.errors import XRobotError, bad_choice
+
+__all__ = ["METHODS", "TransferConfig", "run_transfer", "evaluate_run", "RunDir", "summary_text"]
+
+METHODS = ("ours", "ours-s")
+SOURCE, TARGET = 0, 1  # domain ids
+
+
+@dataclass
+class TransferConfig:
+    """Options of ``xrobot transfer``."""
+
+    src: str = "Sawyer"
+    """Source robot: the one with demonstrations of the target task."""
+    tgt: str = "UR5e"
+    """Target robot: zero-shot, never sees the target task."""
+    target_task: int = 4
+    """Task id (0-8) to transfer; the other eight are the proxy tasks used for alignment."""
+    method: str = "ours-s"
+    """``ours`` (decoder sees the latent action) or ``ours-s`` (decoder also sees the state)."""
+    lam: float = 0.5
+    """Weight of the adversarial alignment term (paper: 0.5)."""
+    demos: int = 600
+    """Demonstrations per task per robot used for training (collected if the files have fewer)."""
+    controller: str = "osc"
+    """Arm controller of both robots' demos."""
+    seed: int = 0
+    """Seed of training and of the evaluation's initial poses."""
+    episodes: int = 50
+    """Zero-shot evaluation episodes on the target robot."""
+    video: int | None = None
+    """Record the first N evaluation episodes; None records all."""
+    out: str | None = None
+    """Run directory; default ``runs/<src>-<tgt>_<method>_lam<lam>_task<k>_seed<s>``."""
+    device: str = "auto"
+    """Training device: ``auto`` (CUDA when present), ``cpu`` or ``cuda``."""
+    data_dir: str = "data"
+    """Where the demo files ``<robot>_<controller>.hdf5`` live (and are collected into)."""
+    workers: int = 1
+    """Collection worker processes when demos are missing."""
+    preset: str = "paper"
+    """Model/optimiser preset of ``xrobot.align.AlignConfig.preset``."""
+    align_epochs: int | None = None
+    """Override the preset's alignment epochs."""
+    adapt_epochs: int | None = None
+    """Override the preset's adaptation epochs."""
+    max_steps_per_epoch: int | None = None
+    """Cap on gradient steps per epoch (quick runs)."""
+    task_conditioned_disc: bool = True
+    """Condition the discriminator on the task id (paper B.3)."""
+    progress: bool = True
+    """Show progress bars."""
+
+    def validate(self) -> "TransferConfig":
+        check_robot(self.src)
+        check_robot(self.tgt)
+        if self.src == self.tgt:
+            raise XRobotError(f"--src and --tgt are both {self.src!r}; transfer needs two different robots")
+        if self.method not in METHODS:
+            raise bad_choice("method", self.method, METHODS)
+        check_task(self.target_task)
+        check_controller(self.controller)
+        for name in ("demos", "episodes", "workers"):
+            if getattr(self, name) < 1:
+                raise XRobotError(f"--{name} must be >= 1, got {getattr(self, name)}")
+        if self.lam < 0:
+            raise XRobotError(f"--lam must be >= 0, got {self.lam}")
+        if self.out is None:
+            self.out = str(Path("runs") / f"{self.src}-{self.tgt}_{self.method}_lam{self.lam:g}"
+                                          f"_task{self.target_task}_seed{self.seed}")
+        return self
+
+    @property
+    def proxy_tasks(self) -> list[int]:
+        return [k for k in range(NUM_TASKS) if k != self.target_task]
+
+    def align_config(self):
+        from xrobot.align import AlignConfig
+
+        overrides = dict(method=self.method, lam=self.lam, seed=self.seed, device=self.device,
+                         task_conditioned_disc=self.task_conditioned_disc,
+                         max_steps_per_epoch=self.max_steps_per_epoch)
+        if self.align_epochs is not None:
+            overrides["align_epochs"] = self.align_epochs
+        if self.adapt_epochs is not None:
+            overrides["adapt_epochs"] = self.adapt_epochs
+        return AlignConfig.preset(self.preset, **overrides).validate()
+
+
+class RunDir:
+    """Paths and status of a run directory."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.config = self.path / "config.json"
+        self.status = self.path / "status.json"
+        self.checkpoint = self.path / "checkpoint.pt"
+        self.metrics = self.path / "metrics.json"
+        self.videos = self.path / "videos"
+        self.report = self.path / "report.html"
+
+    def create(self) -> "RunDir":
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise XRobotError(f"cannot create run directory {str(self.path)!r}: {e.strerror}") from None
+        return self
+
+    def set_status(self, state: str, **extra) -> None:
+        self.status.write_text(json.dumps({"state": state, "time": time.time(), **extra}, indent=2))
+
+    def read_status(self) -> dict:
+        return json.loads(self.status.read_text()) if self.status.exists() else {}
+
+
+def _ensure_demos(cfg: TransferConfig) -> dict[str, Path]:
+    """Each robot's demo file, collecting whatever of ``cfg.demos`` per task is missing."""
+    from xrobot.data.hdf5 import DemoFile
+    from xrobot.demos.collect import CollectConfig, collect, default_demo_path
+
+    paths = {}
+    for robot in (cfg.src, cfg.tgt):
+        path = default_demo_path(robot, cfg.controller, cfg.data_dir)
+        have = {}
+        if path.exists():
+            with DemoFile(path) as f:
+                if f.controller != cfg.controller:
+                    raise XRobotError(f"{str(path)!r} holds {f.controller!r} demos, not {cfg.controller!r}")
+                have = f.count_by_task()
+        # the target robot never needs (and never gets) demos of the target task
+        tasks = range(NUM_TASKS) if robot == cfg.src else cfg.proxy_tasks
+        missing = [k for k in tasks if have.get(k, 0) < cfg.demos]
+        if missing:
+            print(f"collecting {robot} demos for tasks {missing} into {path}", file=sys.stderr)
+            res = collect(CollectConfig(robot=robot, tasks=missing, episodes=cfg.demos,
+                                        controller=cfg.controller, workers=cfg.workers,
+                                        seed=cfg.seed, out=str(path), progress=cfg.progress))
+            if res.interrupted:
+                raise KeyboardInterrupt
+        paths[robot] = path
+    return paths
+
+
+def _load_domains(cfg: TransferConfig, paths: dict[str, Path]):
+    from xrobot.align import DomainData
+    from xrobot.data.dataset import load_demo_arrays
+
+    src = load_demo_arrays(paths[cfg.src], tasks=list(range(NUM_TASKS)), max_demos_per_task=cfg.demos)
+    tgt = load_demo_arrays(paths[cfg.tgt], tasks=cfg.proxy_tasks, max_demos_per_task=cfg.demos)
+    for arr, robot in ((src, cfg.src), (tgt, cfg.tgt)):
+        if arr.robot != robot or arr.controller != cfg.controller:
+            raise XRobotError(f"demo file for {robot} holds {arr.robot}/{arr.controller} demos")
+    if cfg.target_task not in set(src.tasks.tolist()):
+        raise XRobotError(f"{paths[cfg.src]} has no demos of target task {cfg.target_task}")
+    src_proxy, src_target = src.select_tasks(cfg.proxy_tasks), src.select_tasks([cfg.target_task])
+    as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts)
+    return (as_domain(src_proxy, SOURCE), as_domain(tgt, TARGET), as_domain(src_target, SOURCE),
+            {"src": src.layout, "tgt": tgt.layout})
+
+
+def _progress_bar(desc: str, enabled: bool):
+    """A callback for xrobot.align's training loops: one tqdm bar over epochs."""
+    from tqdm import tqdm
+
+    state = {"bar": None}
+
+    def callback(epoch: int, total: int, stats: dict) -> None:
+        if state["bar"] is None:
+            state["bar"] = tqdm(total=total, desc=desc, unit="epoch", disable=not enabled, file=sys.stderr)
+        state["bar"].update(1)
+        state["bar"].set_postfix({k: f"{v:.3g}" for k, v in stats.items() if isinstance(v, float)})
+        if epoch + 1 >= total:
+            state["bar"].close()
+
+    return callback
+
+
+def run_transfer(cfg: TransferConfig) -> dict:
+    """Run one transfer end to end; returns the metrics written to ``metrics.json``."""
+    import torch
+
+    from xrobot.align import LatentPolicyModel, adapt, align, fit_normalizers, save_checkpoint
+    from xrobot.align.runtime import resolve_device, seed_everything
+    from xrobot.envs.lift import EnvSpec, env_args
+
+    cfg.validate()
+    acfg = cfg.align_config()
+    run = RunDir(cfg.out).create()
+    run.config.write_text(json.dumps({"transfer": asdict(cfg), "align": acfg.to_dict(),
+                                      "xrobot_version": __version__}, indent=2))
+    run.set_status("running", phases=[])
+    metrics: dict = {"config": asdict(cfg), "phases": {}, "xrobot_version": __version__}
+    phases: list[str] = []
+    try:
+        t = time.time()
+        paths = _ensure_demos(cfg)
+        src_proxy, tgt_proxy, src_target, layouts = _load_domains(cfg, paths)
+        metrics["phases"]["data"] = {"seconds": time.time() - t, "samples": {
+            "src_proxy": len(src_proxy), "tgt_proxy": len(tgt_proxy), "src_target": len(src_target)}}
+        phases.append("data")
+        run.set_status("running", phases=phases)
+
+        seed_everything(acfg.seed)
+        device = resolve_device(acfg.device)
+        if cfg.progress:
+            print(f"training on {device}", file=sys.stderr)
+        normalizers = fit_normalizers([src_proxy, tgt_proxy])
+        model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
+                                  [src_proxy.action_dim, tgt_proxy.action_dim], NUM_TASKS, acfg)
+        t = time.time()
+        align_hist = align(model, [normalizers[0].apply(src_proxy), normalizers[1].apply(tgt_proxy)],
+                           acfg, progress=_progress_bar("align", cfg.progress))
+        metrics["phases"]["align"] = {"seconds": time.time() - t, "history": align_hist}
+        phases.append("align")
+        run.set_status("running", phases=phases)
+
+        t = time.time()
+        adapt_hist = adapt(model, normalizers[0].apply(src_target), acfg,
+                           progress=_progress_bar("adapt", cfg.progress))
+        metrics["phases"]["adapt"] = {"seconds": time.time() - t, "history": adapt_hist}
+        phases.append("adapt")
+
+        spec = {role: EnvSpec(robot=robot, controller=cfg.controller, task_id=cfg.target_task).validate()
+                for role, robot in (("src", cfg.src), ("tgt", cfg.tgt))}
+        meta = {"xrobot_version": __version__, "src": cfg.src, "tgt": cfg.tgt,
+                "domains": {cfg.src: SOURCE, cfg.tgt: TARGET}, "target_task": cfg.target_task,
+                "proxy_tasks": cfg.proxy_tasks, "controller": cfg.controller,
+                "state_layouts": {cfg.src: layouts["src"].to_json(), cfg.tgt: layouts["tgt"].to_json()},
+                "env_args": {r: env_args(spec[role]) for role, r in (("src", cfg.src), ("tgt", cfg.tgt))},
+                "transfer_config": asdict(cfg)}
+        save_checkpoint(run.checkpoint, model, acfg, normalizers, meta)
+        run.set_status("running", phases=phases + ["checkpoint"])
+
+        t = time.time()
+        result = evaluate_run(run.path, robot=cfg.tgt, task=cfg.target_task, episodes=cfg.episodes,
+                              video=cfg.video, seed=cfg.seed, progress=cfg.progress, write=False)
+        metrics["phases"]["evaluate"] = {"seconds": time.time() - t}
+        metrics["evaluation"] = result.to_dict()
+        metrics["success_rate"] = result.success_rate
+        phases.append("evaluate")
+        _write_metrics_and_report(run, metrics, cfg, acfg)
+        run.set_status("complete", phases=phases)
+        return metrics
+    except KeyboardInterrupt:
+        run.set_status("interrupted", phases=phases)
+        _write_metrics_and_report(run, metrics, cfg, acfg, incomplete=True)
+        raise
+    except Exception as e:
+        run.set_status("failed", phases=phases, error=f"{type(e).__name__}: {e}")
+        raise
+
+
+def _write_metrics_and_report(run: RunDir, metrics: dict, cfg: TransferConfig, acfg,
+                              incomplete: bool = False) -> None:
+    from xrobot.report import write_report
+
+    metrics["incomplete"] = incomplete
+    run.metrics.write_text(json.dumps(metrics, indent=2, default=_json_default))
+    write_report(run.path, metrics, {"transfer": asdict(cfg), "align": acfg.to_dict()},
+                 summary_rows(metrics), _charts(metrics))
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def _charts(metrics: dict) -> list[tuple[str, dict]]:
+    out = []
+    align_h = metrics.get("phases", {}).get("align", {}).get("history", {})
+    adapt_h = metrics.get("phases", {}).get("adapt", {}).get("history", {})
+    if align_h:
+        out.append(("alignment: losses", {k: align_h[k] for k in ("bc_loss", "adv_loss", "disc_loss") if k in align_h}))
+        if "disc_accuracy" in align_h:
+            out.append(("alignment: discriminator accuracy", {"disc_accuracy": align_h["disc_accuracy"]}))
+    if adapt_h:
+        out.append(("adaptation: BC loss", {k: adapt_h[k] for k in ("bc_loss",) if k in adapt_h}))
+    return out
+
+
+def summary_rows(metrics: dict) -> list[tuple[str, object]]:
+    cfg = metrics.get("config", {})
+    ev = metrics.get("evaluation") or {}
+    ph = metrics.get("phases", {})
+    rows = [("transfer", f"{cfg.get('src')} -> {cfg.get('tgt')}"), ("method", cfg.get("method")),
+            ("lambda", cfg.get("lam")), ("target task", cfg.get("target_task")),
+            ("seed", cfg.get("seed")), ("demos per task", cfg.get("demos"))]
+    if ev:
+        rows.append(("zero-shot success rate", f"{ev['success_rate']:.3f} "
+                     f"({sum(e['success'] for e in ev['episodes'])}/{ev['num_episodes'] - ev['num_unstable']} stable episodes)"))
+        rows.append(("unstable episodes", ev["num_unstable"]))
+    al = ph.get("align", {}).get("history", {})
+    if al.get("disc_accuracy"):
+        rows.append(("final discriminator accuracy", f"{al['disc_accuracy'][-1]:.3f}"))
+    if al.get("samples_per_s"):
+        rows.append(("alignment throughput", f"{np.mean(al['samples_per_s']):.0f} samples/s"))
+    for name in ("data", "align", "adapt", "evaluate"):
+        if name in ph:
+            rows.append((f"{name} time", f"{ph[name]['seconds']:.1f} s"))
+    if metrics.get("incomplete"):
+        rows.append(("status", "INCOMPLETE (interrupted)"))
+    return rows
+
+
+def summary_text(metrics: dict) -> str:
+    rows = summary_rows(metrics)
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int | None = None,
+                 episodes: int = 50, video: int | None = None, seed: int = 0,
+                 progress: bool = True, write: bool = True, device: str = "cpu"):
+    """Evaluate a run's checkpoint on ``robot`` (default: the target robot) and ``task``
+    (default: the target task), from the run directory alone."""
+    from xrobot.align import load_checkpoint
+    from xrobot.envs.layout import StateLayout
+    from xrobot.envs.lift import EnvSpec
+    from xrobot.evaluate import EvalConfig, evaluate_policy
+
+    run = RunDir(run_dir)
+    if not run.checkpoint.exists():
+        status = run.read_status().get("state", "no status.json")
+        raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
+    policy = load_checkpoint(run.checkpoint, device=device)
+    meta = policy.meta
+    robot = robot or meta["tgt"]
+    if robot not in meta["domains"]:
+        raise bad_choice("robot for this run", robot, list(meta["domains"]))
+    task = meta["target_task"] if task is None else check_task(task)
+    domain = meta["domains"][robot]
+    layout = StateLayout.from_json(meta["state_layouts"][robot])
+    spec = EnvSpec(**{**meta["env_args"][robot]["xrobot"], "task_id": task}).validate()
+    act = lambda state: policy.act(state, domain=domain, task=task)
+    label = f"{meta['src']}->{meta['tgt']} " if robot == meta["tgt"] else ""
+    vdir = run.videos if write is False else run.path / "evaluations" / f"{robot}_task{task}_seed{seed}"
+    result = evaluate_policy(act, spec, layout, EvalConfig(episodes=episodes, seed=seed, video=video,
+                                                           progress=progress), vdir, label=label)
+    if write:
+        out = run.path / "evaluations" / f"{robot}_task{task}_seed{seed}.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result.to_dict(), indent=2))
+    return result
