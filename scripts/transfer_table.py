@@ -1,0 +1,142 @@
+#!/usr/bin/env python
+"""Reproduce the paper's Sawyer -> UR5e table (Table 7): a grid of variants x seeds x target tasks,
+run in parallel processes, resumable (cells whose run directory is complete are not rerun), written
+as a markdown and a CSV table with mean +- std over seeds x tasks.
+
+A variant is ``method[:key=value,...]`` with TransferConfig fields as keys, e.g.
+
+    python scripts/transfer_table.py --variants ours ours-s:lam=0 ours-s:lam=0.5 \
+        --seeds 0-8 --target-tasks 0,4,8 --demos 600 --jobs 2 --out runs/table7
+
+Demo files must exist (``xrobot collect``) or are collected by the first cells that need them; run
+the collection first when several jobs start at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import csv
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+PAPER_TABLE7 = {"ours": (0.00, 0.00), "ours-s:lam=0": (0.61, 0.33), "ours-s:lam=0.5": (0.86, 0.22),
+                "gama": (0.18, None)}
+
+
+def parse_ints(spec: str) -> list[int]:
+    out: list[int] = []
+    for part in spec.split(","):
+        lo, _, hi = part.partition("-")
+        out.extend(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
+def parse_variant(text: str) -> dict:
+    from xrobot.transfer import TransferConfig
+
+    method, _, rest = text.partition(":")
+    kw: dict = {"method": method}
+    names = {f.name: f.type for f in fields(TransferConfig)}
+    for item in filter(None, rest.split(",")):
+        key, _, value = item.partition("=")
+        if key not in names:
+            raise SystemExit(f"unknown field {key!r} in variant {text!r}; valid: {', '.join(names)}")
+        kw[key] = json.loads(value) if value not in ("true", "false") else value == "true"
+    return kw
+
+
+def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
+    import torch
+
+    torch.set_num_threads(args["threads"])
+    from xrobot.transfer import RunDir, TransferConfig, run_transfer
+
+    out = Path(args["out"]) / f"{variant.replace(':', '_').replace('=', '').replace(',', '_')}" / f"task{task}_seed{seed}"
+    run = RunDir(out)
+    if run.read_status().get("state") == "complete" and run.metrics.exists():
+        return json.loads(run.metrics.read_text())
+    kw = parse_variant(variant)
+    cfg = TransferConfig(src=args["src"], tgt=args["tgt"], target_task=task, seed=seed, out=str(out),
+                         demos=args["demos"], episodes=args["episodes"], video=args["video"],
+                         device=args["device"], data_dir=args["data_dir"], progress=False,
+                         align_epochs=args["align_epochs"], adapt_epochs=args["adapt_epochs"],
+                         max_steps_per_epoch=args["max_steps"], **kw)
+    return run_transfer(cfg)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--variants", nargs="+", default=["ours", "ours-s:lam=0", "ours-s:lam=0.5"])
+    p.add_argument("--seeds", default="0-2")
+    p.add_argument("--target-tasks", default="0,4,8")
+    p.add_argument("--src", default="Sawyer")
+    p.add_argument("--tgt", default="UR5e")
+    p.add_argument("--demos", type=int, default=600)
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--video", type=int, default=2, help="videos per cell (default 2)")
+    p.add_argument("--align-epochs", type=int, default=None)
+    p.add_argument("--adapt-epochs", type=int, default=None)
+    p.add_argument("--max-steps", type=int, default=None, help="cap gradient steps per epoch")
+    p.add_argument("--device", default="auto")
+    p.add_argument("--data-dir", default="data")
+    p.add_argument("--jobs", type=int, default=1, help="parallel cells (processes)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads per cell")
+    p.add_argument("--out", default="runs/table7")
+    a = p.parse_args()
+    seeds, tasks = parse_ints(a.seeds), parse_ints(a.target_tasks)
+    args = {k: getattr(a, k) for k in ("src", "tgt", "demos", "episodes", "video", "device", "data_dir",
+                                       "align_epochs", "adapt_epochs", "threads", "out")}
+    args["max_steps"] = a.max_steps
+    cells = [(v, s, k) for v in a.variants for s in seeds for k in tasks]
+    t0 = time.time()
+    results: dict[tuple, dict] = {}
+    with cf.ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn")) as pool:
+        futs = {pool.submit(run_cell, v, s, k, args): (v, s, k) for v, s, k in cells}
+        for i, fut in enumerate(cf.as_completed(futs), 1):
+            cell = futs[fut]
+            try:
+                results[cell] = fut.result()
+                sr = results[cell]["success_rate"]
+                print(f"[{i}/{len(cells)}] {cell[0]} seed {cell[1]} task {cell[2]}: {sr:.2f} "
+                      f"({time.time() - t0:.0f} s)", flush=True)
+            except Exception as e:  # one failed cell must not lose the others
+                print(f"[{i}/{len(cells)}] {cell} FAILED: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
+    wall = time.time() - t0
+
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with open(out / "cells.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["variant", "seed", "target_task", "success_rate", "num_unstable", "align_s", "adapt_s"])
+        for (v, s, k), m in sorted(results.items()):
+            ph = m["phases"]
+            w.writerow([v, s, k, m["success_rate"], m["evaluation"]["num_unstable"],
+                        round(ph["align"]["seconds"], 1), round(ph["adapt"]["seconds"], 1)])
+    lines = [f"Sawyer -> UR5e zero-shot success ({len(seeds)} seeds x target tasks {tasks}, "
+             f"{a.demos} demos/task, {a.episodes} episodes/cell; wall {wall / 60:.1f} min)", "",
+             "| variant | success (mean +- std) | cells | paper |", "|---|---|---|---|"]
+    for v in a.variants:
+        srs = [m["success_rate"] for (vv, _, _), m in results.items() if vv == v]
+        paper = PAPER_TABLE7.get(v)
+        ptxt = "" if paper is None else (f"{paper[0]:.2f}" + (f" +- {paper[1]:.2f}" if paper[1] is not None else ""))
+        lines.append(f"| {v} | {np.mean(srs):.2f} +- {np.std(srs):.2f} | {len(srs)} | {ptxt} |" if srs
+                     else f"| {v} | - | 0 | {ptxt} |")
+        rows.append((v, srs))
+    text = "\n".join(lines)
+    (out / "table.md").write_text(text + "\n")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
