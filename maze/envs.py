@@ -1,0 +1,249 @@
+"""gymnasium-robotics PointMaze as the paper's maze domains: tasks are goal cells.
+
+A *task* is a goal cell; its id is the cell's index among the maze's free cells in row-major order
+(row ``i`` from the top, column ``j`` from the left, as in the env's ``maze_map``). This table is
+the one place the ids are defined (``tests/test_maze_envs.py`` checks it against the maps)::
+
+    umaze (5 x 5, PointMaze_UMaze-v3), 7 free cells:
+        id:   0      1      2      3      4      5      6
+        cell: (1,1)  (1,2)  (1,3)  (2,3)  (3,1)  (3,2)  (3,3)
+
+    medium (8 x 8, PointMaze_Medium-v3), 26 free cells:
+        id:   0      1      2      3      4      5      6      7      8
+        cell: (1,1)  (1,2)  (1,5)  (1,6)  (2,1)  (2,2)  (2,4)  (2,5)  (2,6)
+        id:   9      10     11     12     13     14     15     16     17
+        cell: (3,2)  (3,3)  (3,4)  (4,1)  (4,2)  (4,4)  (4,5)  (4,6)  (5,1)
+        id:   18     19     20     21     22     23     24     25
+        cell: (5,3)  (5,4)  (5,6)  (6,1)  (6,2)  (6,3)  (6,5)  (6,6)
+
+Cell ``(i, j)`` has its centre at ``x = j + 0.5 - W/2``, ``y = H/2 - i - 0.5`` (the env's
+``cell_rowcol_to_xy``). In a transfer run one goal is the target task and all the others are the
+proxy tasks (paper: 6 for umaze, 25 for medium).
+
+An episode: ``reset`` puts the goal in its cell and the agent in a start cell (uniformly random
+among the other free cells unless given), both with the env's own uniform noise of +-0.25 per
+axis; the env is built with ``continuing_task=False``; success is the env's own criterion (the
+point within 0.45 of the goal, ``compute_terminated``), and the episode ends at the first
+success or after the maze's horizon (300 / 600 steps).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+import numpy as np
+
+from maze.settings import DomainDef, MazeDef, VELOCITY_SCALE, get_domain, get_maze
+from xrobot.errors import XRobotError, bad_choice
+
+__all__ = ["free_cells", "num_tasks", "cell_of", "task_of", "parse_goal", "parse_goals",
+           "cell_center", "MazeDomainEnv", "make_env", "maze_map", "DEFAULT_TARGET_GOALS"]
+
+#: The three fixed target goals per maze of the paper-table script (paper: "three fixed goals");
+#: far-apart cells so that the three target tasks differ: the two ends of the U and its bend;
+#: three corners of the medium maze.
+DEFAULT_TARGET_GOALS = {"umaze": (4, 0, 3), "medium": (25, 3, 21)}
+
+
+def maze_map(maze: str) -> list[list]:
+    """The maze's ``maze_map`` (1 = wall), straight from gymnasium-robotics' registration."""
+    from gymnasium_robotics.envs.maze import maps
+
+    return {"umaze": maps.U_MAZE, "medium": maps.MEDIUM_MAZE}[get_maze(maze).name]
+
+
+def free_cells(maze: str) -> list[tuple[int, int]]:
+    """Free cells ``(i, j)`` of ``maze`` in task-id order (row-major)."""
+    m = maze_map(maze)
+    return [(i, j) for i in range(len(m)) for j in range(len(m[0])) if m[i][j] != 1]
+
+
+def num_tasks(maze: str) -> int:
+    return len(free_cells(maze))
+
+
+def cell_of(maze: str, task: int) -> tuple[int, int]:
+    cells = free_cells(maze)
+    if not isinstance(task, (int, np.integer)) or not 0 <= task < len(cells):
+        raise bad_choice(f"goal id of maze {maze!r}", task, range(len(cells)))
+    return cells[int(task)]
+
+
+def task_of(maze: str, cell) -> int:
+    cells = free_cells(maze)
+    cell = (int(cell[0]), int(cell[1]))
+    if cell not in cells:
+        raise bad_choice(f"free cell of maze {maze!r}", cell, cells)
+    return cells.index(cell)
+
+
+def parse_goal(maze: str, text) -> int:
+    """A goal given as a task id (``"4"``) or a cell (``"3,1"``, ``"(3,1)"``) -> task id."""
+    if isinstance(text, (int, np.integer)):
+        return task_of(maze, cell_of(maze, int(text)))
+    s = str(text).strip()
+    if re.fullmatch(r"\d+", s):
+        return task_of(maze, cell_of(maze, int(s)))
+    m = re.fullmatch(r"\(?\s*(\d+)\s*,\s*(\d+)\s*\)?", s)
+    if m:
+        return task_of(maze, (int(m.group(1)), int(m.group(2))))
+    raise XRobotError(f"goal {text!r} is neither a goal id 0-{num_tasks(maze) - 1} nor a cell 'i,j' "
+                      f"of maze {maze!r}; free cells: {free_cells(maze)}")
+
+
+def parse_goals(maze: str, text) -> list[int]:
+    """``"all"``, ``"0-5"``, ``"0,4,6"`` (ids) or a list of ids -> sorted unique task ids."""
+    n = num_tasks(maze)
+    if text is None or (isinstance(text, str) and text.strip().lower() == "all"):
+        return list(range(n))
+    if isinstance(text, (list, tuple, range)):
+        return sorted({parse_goal(maze, t) for t in text})
+    out: set[int] = set()
+    for part in str(text).split(","):
+        part = part.strip()
+        m = re.fullmatch(r"(\d+)\s*-\s*(\d+)", part)
+        if m:
+            a, b = int(m.group(1)), int(m.group(2))
+            if a > b:
+                raise XRobotError(f"goal range {part!r} is empty (start > end)")
+            out.update(parse_goal(maze, k) for k in range(a, b + 1))
+        elif part:
+            out.add(parse_goal(maze, part))
+    if not out:
+        raise XRobotError(f"no goals in {text!r}; give ids like '0-{n - 1}' or 'all'")
+    return sorted(out)
+
+
+def cell_center(maze: str, cell) -> np.ndarray:
+    """World (x, y) of a cell's centre (same formula as the env's ``cell_rowcol_to_xy``)."""
+    m = maze_map(maze)
+    h, w = len(m), len(m[0])
+    return np.array([cell[1] + 0.5 - w / 2, h / 2 - cell[0] - 0.5])
+
+
+class MazeDomainEnv:
+    """One domain (:class:`maze.settings.DomainDef`) of one maze: domain observations and actions
+    in, episodes with goal cells, the env's own success test.
+
+    ``reset`` and ``step`` return the domain's flat observation (for the point 4-D, in the domain's
+    frame); :meth:`native_obs` is the world-frame one the experts use; :meth:`obs_dict` splits a
+    flat observation into the layout's keys.
+    """
+
+    def __init__(self, maze: str, domain: str | DomainDef, render: bool = False, image_size: int = 192):
+        import gymnasium as gym
+        import gymnasium_robotics
+
+        gym.register_envs(gymnasium_robotics)
+        self.maze: MazeDef = get_maze(maze)
+        self.domain: DomainDef = get_domain(domain) if isinstance(domain, str) else domain.validate()
+        if self.domain.agent != "point":
+            raise XRobotError(f"domain {self.domain.name!r}: agent {self.domain.agent!r} has no env yet")
+        self.cells = free_cells(self.maze.name)
+        self.render_enabled = render
+        kwargs = dict(render_mode="rgb_array", width=image_size, height=image_size) if render else {}
+        if render:
+            os.environ.setdefault("MUJOCO_GL", "egl")
+        self.env = gym.make(self.maze.env_id, continuing_task=False, disable_env_checker=True,
+                            max_episode_steps=self.maze.horizon, **kwargs)
+        self.u = self.env.unwrapped  # PointMazeEnv: we count steps ourselves (both dynamics)
+        self.model, self.data = self.u.model, self.u.data
+        if self.domain.dynamics == "velocity":
+            self.model.dof_damping[:] = 0.0  # no damping: free-space motion is exactly v * dt
+        self.rng = np.random.default_rng(0)
+        self.task: int | None = None
+        self.t = 0
+        self.success = False
+
+    # ---- properties ------------------------------------------------------------------------
+    @property
+    def horizon(self) -> int:
+        return self.maze.horizon
+
+    @property
+    def num_tasks(self) -> int:
+        return len(self.cells)
+
+    @property
+    def goal(self) -> np.ndarray:
+        """The (noisy) goal position of the current episode, world frame."""
+        return np.array(self.u.goal)
+
+    @property
+    def goal_cell(self) -> tuple[int, int]:
+        return self.cells[self.task]
+
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep) * int(self.u.point_env.frame_skip)
+
+    def native_obs(self) -> np.ndarray:
+        """World-frame ``(x, y, vx, vy)``."""
+        return np.concatenate([self.data.qpos[:2], self.data.qvel[:2]]).astype(np.float64)
+
+    def obs(self) -> np.ndarray:
+        return self.domain.obs_from_native(self.native_obs())
+
+    def obs_dict(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Split flat observation(s) ``[..., n]`` into the agent's layout keys."""
+        a, out, start = self.domain.agent_def, {}, 0
+        for key, size in zip(a.obs_keys, a.obs_sizes):
+            out[key] = np.asarray(obs)[..., start:start + size]
+            start += size
+        return out
+
+    # ---- episodes --------------------------------------------------------------------------
+    def reset(self, task: int, seed: int, start_cell=None) -> np.ndarray:
+        """Start an episode of goal ``task``; the start cell is random among the other free cells
+        unless ``start_cell`` is given. ``seed`` fixes the start cell and both noises."""
+        if not isinstance(task, (int, np.integer)) or not 0 <= task < len(self.cells):
+            raise bad_choice(f"goal id of maze {self.maze.name!r}", task, range(len(self.cells)))
+        self.rng = np.random.default_rng(seed)
+        if start_cell is None:
+            others = [c for k, c in enumerate(self.cells) if k != task]
+            start_cell = others[int(self.rng.integers(len(others)))]
+        elif tuple(start_cell) not in self.cells:
+            raise bad_choice(f"start cell of maze {self.maze.name!r}", tuple(start_cell), self.cells)
+        self.task, self.t, self.success = int(task), 0, False
+        self.start_cell = tuple(int(v) for v in start_cell)
+        self.u.reset(seed=int(self.rng.integers(2**31 - 1)),
+                     options={"goal_cell": np.array(self.cells[task]), "reset_cell": np.array(start_cell)})
+        return self.obs()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+        """Apply a *domain* action; returns ``(obs, success, done)``. ``done`` at the first success
+        or at the horizon."""
+        if self.task is None:
+            raise XRobotError("call reset(task, seed) before step()")
+        native = np.clip(self.domain.action_to_native(np.asarray(action, dtype=np.float64).reshape(-1)),
+                         -1.0, 1.0)
+        if native.shape != (2,):
+            raise XRobotError(f"point actions are 2-D, got shape {np.shape(action)}")
+        if self.domain.dynamics == "force":
+            self.u.step(native)  # the env's own step: clips velocity to 5 m/s, applies the force
+        else:
+            self._velocity_step(native)
+        self.t += 1
+        self.success = bool(self.u.compute_terminated(self.data.qpos[:2].copy(), self.u.goal, {}))
+        done = self.success or self.t >= self.horizon
+        return self.obs(), self.success, done
+
+    def _velocity_step(self, native: np.ndarray) -> None:
+        import mujoco
+
+        self.data.ctrl[:] = 0.0
+        self.data.qvel[:2] = VELOCITY_SCALE * native
+        mujoco.mj_step(self.model, self.data, nstep=int(self.u.point_env.frame_skip))
+
+    def render_frame(self) -> np.ndarray:
+        if not self.render_enabled:
+            raise XRobotError("this env was built without render=True")
+        return self.u.render()
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def make_env(maze: str, domain: str, render: bool = False, image_size: int = 192) -> MazeDomainEnv:
+    return MazeDomainEnv(maze, domain, render=render, image_size=image_size)

@@ -1,0 +1,136 @@
+"""Scripted maze experts: BFS over cells, then steer through the cell centres to the goal cell.
+
+- Force point (inertia): D4RL's waypoint controller,
+  ``a = clip(10 * (waypoint - pos) - 1 * vel, -1, 1)``, moving on to the next waypoint once within
+  0.1 of the current one (D4RL's ``solve_thresh``; D4RL also waits for the speed to drop below 0.1
+  there, which only slows the expert down: ~93 instead of ~68 steps per umaze episode).
+- No-inertia point (action = velocity): P-control ``a = clip(10 * (waypoint - pos), -1, 1)``; with
+  ``dt * VELOCITY_SCALE * 10 = 0.3`` it closes 30% of the remaining distance per step near a
+  waypoint, so it never overshoots.
+
+Waypoints are the centres of the BFS path's cells after the start cell, ending in the goal cell's
+centre. The experts aim at the goal *cell* (the task), not at the episode's noisy goal point,
+which the policies never observe either; reaching the centre is always a success since the goal
+noise is at most 0.25 per axis (0.35 < 0.45 away). Experts see the world-frame state and produce
+world-frame actions; :func:`run_expert_episode` maps them into the domain.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from maze.envs import MazeDomainEnv, cell_center, free_cells, maze_map
+
+__all__ = ["bfs_path", "WaypointExpert", "expert_for", "run_expert_episode", "ExpertEpisode",
+           "measure_expert"]
+
+SWITCH_DIST = 0.1
+P_GAIN, D_GAIN = 10.0, -1.0
+
+
+def bfs_path(maze: str, start: tuple[int, int], goal: tuple[int, int]) -> list[tuple[int, int]]:
+    """Shortest 4-connected cell path from ``start`` to ``goal``, both included."""
+    m = maze_map(maze)
+    start, goal = tuple(start), tuple(goal)
+    prev: dict = {start: None}
+    queue = deque([start])
+    while queue:
+        c = queue.popleft()
+        if c == goal:
+            break
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            n = (c[0] + di, c[1] + dj)
+            if 0 <= n[0] < len(m) and 0 <= n[1] < len(m[0]) and m[n[0]][n[1]] != 1 and n not in prev:
+                prev[n] = c
+                queue.append(n)
+    if goal not in prev:
+        raise ValueError(f"no path from {start} to {goal} in {maze}")
+    path = [goal]
+    while prev[path[-1]] is not None:
+        path.append(prev[path[-1]])
+    return path[::-1]
+
+
+class WaypointExpert:
+    """Waypoint follower for one episode; ``inertia`` picks PD (force point) or P (no inertia)."""
+
+    def __init__(self, maze: str, start_cell, goal_cell, inertia: bool = True):
+        path = bfs_path(maze, start_cell, goal_cell)
+        self.waypoints = [cell_center(maze, c) for c in path[1:]] or [cell_center(maze, goal_cell)]
+        self.k = 0
+        self.inertia = inertia
+
+    def act(self, native_obs: np.ndarray) -> np.ndarray:
+        pos, vel = native_obs[:2], native_obs[2:4]
+        if self.k < len(self.waypoints) - 1 and np.linalg.norm(self.waypoints[self.k] - pos) < SWITCH_DIST:
+            self.k += 1
+        err = self.waypoints[self.k] - pos
+        a = P_GAIN * err + (D_GAIN * vel if self.inertia else 0.0)
+        return np.clip(a, -1.0, 1.0)
+
+
+def expert_for(env: MazeDomainEnv) -> WaypointExpert:
+    """The expert of ``env``'s current episode (call after ``env.reset``)."""
+    return WaypointExpert(env.maze.name, env.start_cell, env.goal_cell,
+                          inertia=env.domain.dynamics == "force")
+
+
+@dataclass
+class ExpertEpisode:
+    obs: np.ndarray  # [T, n] domain observations before each action
+    actions: np.ndarray  # [T, a] domain actions
+    native: np.ndarray  # [T, 4] world-frame (x, y, vx, vy) before each action
+    success: bool
+    frames: list | None = None
+
+    @property
+    def length(self) -> int:
+        return len(self.actions)
+
+
+def run_expert_episode(env: MazeDomainEnv, task: int, seed: int, start_cell=None,
+                       render: bool = False) -> ExpertEpisode:
+    """One expert episode in ``env``'s domain (domain-frame obs and actions are recorded)."""
+    obs = env.reset(task, seed, start_cell)
+    expert = expert_for(env)
+    observations, actions, native, frames = [], [], [], []
+    success = False
+    for _ in range(env.horizon):
+        w = env.native_obs()
+        observations.append(obs)
+        native.append(w)
+        if render:
+            frames.append(env.render_frame())
+        a = env.domain.action_from_native(expert.act(w))
+        actions.append(a)
+        obs, success, done = env.step(a)
+        if done:
+            break
+    if render:
+        frames.append(env.render_frame())
+    return ExpertEpisode(np.array(observations), np.array(actions, dtype=np.float32), np.array(native),
+                         success, frames if render else None)
+
+
+def measure_expert(maze: str, domain: str, episodes: int = 100, seed: int = 0) -> dict:
+    """Success rate, steps per episode and simulation speed of the expert on random goal/start pairs."""
+    env = MazeDomainEnv(maze, domain)
+    rng = np.random.default_rng(seed)
+    n = len(free_cells(maze))
+    lengths, successes, t0, steps = [], 0, time.perf_counter(), 0
+    for _ in range(episodes):
+        ep = run_expert_episode(env, int(rng.integers(n)), int(rng.integers(2**31 - 1)))
+        successes += ep.success
+        steps += ep.length
+        if ep.success:
+            lengths.append(ep.length)
+    wall = time.perf_counter() - t0
+    env.close()
+    return {"maze": maze, "domain": domain, "episodes": episodes, "success_rate": successes / episodes,
+            "mean_steps": float(np.mean(lengths)) if lengths else float("nan"),
+            "max_steps": int(np.max(lengths)) if lengths else 0, "steps_per_s": steps / wall,
+            "seconds": wall}

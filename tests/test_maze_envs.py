@@ -1,0 +1,145 @@
+"""maze.settings and maze.envs: the cell-id table, the domain transforms, the no-inertia dynamics."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import maze.envs as E
+from maze.envs import MazeDomainEnv, cell_center, free_cells, parse_goal, parse_goals
+from maze.settings import DOMAINS, SETTINGS, VELOCITY_SCALE, get_domain, get_maze, get_setting
+from xrobot.errors import XRobotError
+
+
+def _doc_table(maze: str) -> list[tuple[int, int]]:
+    """The cell list as written in maze.envs' docstring."""
+    doc = E.__doc__
+    block = doc[doc.index(f"    {maze} ("):]
+    block = block[:block.index("\n\n")]
+    ids = [int(v) for line in block.splitlines() if "id:" in line for v in line.split(":")[1].split()]
+    cells = [tuple(map(int, c)) for c in re.findall(r"\((\d+),(\d+)\)", block)]
+    assert ids == list(range(len(ids)))
+    return cells
+
+
+@pytest.mark.parametrize("maze,n", [("umaze", 7), ("medium", 26)])
+def test_cell_table_matches_maps(maze, n):
+    cells = free_cells(maze)
+    assert len(cells) == n
+    assert _doc_table(maze) == cells
+    for k, c in enumerate(cells):
+        assert parse_goal(maze, k) == k == parse_goal(maze, f"{c[0]},{c[1]}") == parse_goal(maze, str(c))
+
+
+def test_cell_center_matches_env():
+    env = MazeDomainEnv("medium", "point")
+    for c in free_cells("medium"):
+        np.testing.assert_allclose(cell_center("medium", c), env.u.maze.cell_rowcol_to_xy(np.array(c)))
+    env.close()
+
+
+def test_transforms_are_inverses_and_involutions():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(5, 4))
+    a = rng.uniform(-1, 1, size=(5, 2))
+    for d in DOMAINS.values():
+        np.testing.assert_array_equal(d.obs_to_native(d.obs_from_native(x)), x)
+        np.testing.assert_array_equal(d.action_to_native(d.action_from_native(a)), a)
+    swap = get_domain("point-swap")
+    np.testing.assert_array_equal(swap.obs_from_native(x), x[:, [1, 0, 3, 2]])
+    np.testing.assert_array_equal(swap.obs_from_native(swap.obs_from_native(x)), x)
+    np.testing.assert_array_equal(get_domain("point-swap-neg").action_from_native(a), -a)
+    np.testing.assert_array_equal(get_domain("point-swap").action_from_native(a), a)
+    # correspondence of settings O and OA: the target's view of the source's state
+    for key in ("O", "OA"):
+        s = get_setting(key)
+        np.testing.assert_array_equal(s.corresponding_target_obs(x), x[:, [1, 0, 3, 2]])
+    np.testing.assert_array_equal(get_setting("OA").corresponding_target_action(a), -a)
+    with pytest.raises(XRobotError, match="no known state correspondence"):
+        get_setting("D").corresponding_target_obs(x)
+
+
+def test_swapped_negated_domain_is_the_same_world():
+    """Stepping point-swap-neg with -a (its frame) is the point with a: same world, swapped obs."""
+    src, tgt = MazeDomainEnv("umaze", "point"), MazeDomainEnv("umaze", "point-swap-neg")
+    o_s = src.reset(4, seed=7)
+    o_t = tgt.reset(4, seed=7)
+    np.testing.assert_array_equal(o_t, o_s[[1, 0, 3, 2]])
+    rng = np.random.default_rng(1)
+    for _ in range(40):
+        a = rng.uniform(-1, 1, size=2)
+        o_s, ok_s, _ = src.step(a)
+        o_t, ok_t, _ = tgt.step(-a)
+        np.testing.assert_allclose(o_t, o_s[[1, 0, 3, 2]], atol=1e-12)
+        assert ok_s == ok_t
+    np.testing.assert_allclose(tgt.native_obs(), src.native_obs(), atol=1e-12)
+
+
+def test_no_inertia_moves_exactly_by_commanded_velocity_and_walls_block():
+    env = MazeDomainEnv("umaze", "point-noinertia")
+    env.reset(4, seed=0, start_cell=(1, 2))  # top corridor, goal at the far end of the U
+    dt = env.dt
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # free space near the cell centre: displacement = dt * scale * action
+        env.u.data.qpos[:2] = cell_center("umaze", (1, 2))
+        a = rng.uniform(-1, 1, size=2)
+        before = env.native_obs()
+        obs, _, _ = env.step(a)
+        np.testing.assert_allclose(obs[:2] - before[:2], dt * VELOCITY_SCALE * a, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(obs[2:], VELOCITY_SCALE * a, atol=1e-9)  # obs velocity = command
+    # drive up into the outer wall (its face at y = 1.5; the point's radius is 0.1) for 200 steps
+    for _ in range(200):
+        obs, _, _ = env.step(np.array([0.0, 1.0]))
+    assert 1.35 < obs[1] <= 1.4 + 1e-6, obs
+    assert abs(obs[3]) < 1e-6  # blocked: no velocity into the wall
+    # and no inertia: away from the wall, one zero action stops it dead
+    for _ in range(10):
+        obs, _, _ = env.step(np.array([0.5, -1.0]))
+    assert obs[2] > 1.0
+    obs, _, _ = env.step(np.array([0.0, 0.0]))
+    np.testing.assert_allclose(obs[2:], 0.0, atol=1e-9)
+
+
+def test_force_point_has_inertia():
+    env = MazeDomainEnv("umaze", "point")
+    env.reset(4, seed=0, start_cell=(1, 2))
+    env.step(np.array([1.0, 0.0]))
+    obs, _, _ = env.step(np.array([0.0, 0.0]))
+    assert obs[2] > 0.1  # still moving after the force is gone
+
+
+def test_reset_starts_elsewhere_and_success_is_the_envs():
+    env = MazeDomainEnv("umaze", "point")
+    starts = set()
+    for seed in range(30):
+        env.reset(2, seed=seed)
+        assert env.start_cell != env.goal_cell == (1, 3)
+        assert np.all(np.abs(env.goal - cell_center("umaze", (1, 3))) <= 0.25 + 1e-9)
+        starts.add(env.start_cell)
+    assert len(starts) == 6  # every other free cell
+    env.u.data.qpos[:2] = env.goal + np.array([0.44, 0.0])
+    _, success, done = env.step(np.zeros(2))
+    assert success and done
+
+
+def test_bad_input_names_value_and_choices():
+    with pytest.raises(XRobotError, match=r"unknown setting 'X'.*O, OA, D"):
+        get_setting("X")
+    with pytest.raises(XRobotError, match=r"MR.*not available yet"):
+        get_setting("MR")
+    with pytest.raises(XRobotError, match=r"unknown maze 'large'.*umaze, medium"):
+        get_maze("large")
+    with pytest.raises(XRobotError, match=r"unknown domain 'ant'.*point"):
+        get_domain("ant")
+    with pytest.raises(XRobotError, match=r"goal id of maze 'umaze' 7.*0, 1, 2, 3, 4, 5, 6"):
+        parse_goal("umaze", 7)
+    with pytest.raises(XRobotError, match=r"free cell of maze 'umaze' \(2, 1\)"):
+        parse_goal("umaze", "2,1")  # a wall
+    with pytest.raises(XRobotError, match=r"neither a goal id"):
+        parse_goal("umaze", "north")
+    assert parse_goals("umaze", "0-2,6") == [0, 1, 2, 6]
+    assert parse_goals("medium", "all") == list(range(26))
+    assert get_setting("oa").key == "OA"
+    assert set(SETTINGS) >= {"O", "OA", "D", "MR"}
