@@ -186,17 +186,19 @@ def _load_domains(cfg: TransferConfig, paths: dict[str, Path]):
 
 
 def _progress_bar(desc: str, enabled: bool):
-    """A callback for xrobot.align's training loops: one tqdm bar over epochs."""
+    """A callback for xrobot.align's training loops (called with each epoch's row): a tqdm bar."""
     from tqdm import tqdm
 
     state = {"bar": None}
+    shown = ("bc_loss", "adv_loss", "disc_accuracy")
 
-    def callback(epoch: int, total: int, stats: dict) -> None:
+    def callback(row: dict) -> None:
         if state["bar"] is None:
-            state["bar"] = tqdm(total=total, desc=desc, unit="epoch", disable=not enabled, file=sys.stderr)
+            state["bar"] = tqdm(total=row["epochs"], desc=desc, unit="epoch", disable=not enabled,
+                                file=sys.stderr)
         state["bar"].update(1)
-        state["bar"].set_postfix({k: f"{v:.3g}" for k, v in stats.items() if isinstance(v, float)})
-        if epoch + 1 >= total:
+        state["bar"].set_postfix({k: f"{row[k]:.3g}" for k in shown if k in row})
+        if row["epoch"] >= row["epochs"]:
             state["bar"].close()
 
     return callback

@@ -1,0 +1,110 @@
+"""A tiny real transfer end to end (collect -> align -> adapt -> evaluate with video -> report),
+re-evaluation from the run directory, interruption, and bad input."""
+
+import json
+
+import pytest
+
+from xrobot.errors import XRobotError
+from xrobot.transfer import RunDir, TransferConfig, evaluate_run, run_transfer
+
+pytestmark = pytest.mark.sim
+
+TINY = dict(demos=2, align_epochs=2, adapt_epochs=2, max_steps_per_epoch=5, episodes=2, video=1,
+            progress=False, device="cpu")
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("transfer")
+    cfg = TransferConfig(src="Sawyer", tgt="UR5e", target_task=4, method="ours-s", seed=1,
+                         data_dir=str(root / "data"), out=str(root / "run"), **TINY)
+    metrics = run_transfer(cfg)
+    return cfg, metrics
+
+
+def test_run_directory_is_complete(tiny_run):
+    cfg, metrics = tiny_run
+    run = RunDir(cfg.out)
+    assert run.read_status()["state"] == "complete"
+    for path in (run.config, run.checkpoint, run.metrics, run.report):
+        assert path.exists(), path
+    saved = json.loads(run.metrics.read_text())
+    ev = saved["evaluation"]
+    assert ev["num_episodes"] == 2 and 0.0 <= saved["success_rate"] <= 1.0
+    assert len(saved["phases"]["align"]["history"]["bc_loss"]) == 2
+    assert {"data", "align", "adapt", "evaluate"} <= set(saved["phases"])
+    videos = [e["video"] for e in ev["episodes"] if e["video"]]
+    assert len(videos) == 1 and videos[0].endswith(".mp4")
+    html = run.report.read_text()
+    assert "<video" in html and "<svg" in html and "zero-shot success rate" in html
+
+
+def test_target_robot_never_gets_target_task_demos(tiny_run):
+    from xrobot.data.hdf5 import DemoFile
+
+    cfg, _ = tiny_run
+    with DemoFile(f"{cfg.data_dir}/UR5e_osc.hdf5") as f:
+        assert 4 not in f.count_by_task() and len(f.count_by_task()) == 8
+    with DemoFile(f"{cfg.data_dir}/Sawyer_osc.hdf5") as f:
+        assert f.count_by_task() == {k: 2 for k in range(9)}
+
+
+def test_evaluate_from_run_directory_alone(tiny_run, tmp_path):
+    import shutil
+
+    cfg, _ = tiny_run
+    moved = tmp_path / "moved_run"
+    shutil.copytree(cfg.out, moved)
+    res = evaluate_run(moved, robot="Sawyer", task=0, episodes=1, video=0, progress=False)
+    assert res.robot == "Sawyer" and res.task_id == 0 and len(res.episodes) == 1
+    assert (moved / "evaluations" / "Sawyer_task0_seed0.json").exists()
+    with pytest.raises(XRobotError, match="valid choices: Sawyer, UR5e"):
+        evaluate_run(moved, robot="Panda", episodes=1)
+
+
+def test_interrupted_run_says_so(tmp_path, monkeypatch, tiny_run):
+    import xrobot.align as align_pkg
+
+    cfg, _ = tiny_run
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(align_pkg, "align", boom)
+    run_cfg = TransferConfig(src="Sawyer", tgt="UR5e", data_dir=cfg.data_dir, out=str(tmp_path / "r"), **TINY)
+    with pytest.raises(KeyboardInterrupt):
+        run_transfer(run_cfg)
+    run = RunDir(run_cfg.out)
+    assert run.read_status()["state"] == "interrupted"
+    assert json.loads(run.metrics.read_text())["incomplete"] is True
+    with pytest.raises(XRobotError, match="no checkpoint.pt .*interrupted"):
+        evaluate_run(run.path)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"src": "UR5e", "tgt": "UR5e"}, "both 'UR5e'"),
+    ({"method": "magic"}, "unknown method 'magic'; valid choices: ours, ours-s"),
+    ({"target_task": 9}, "task id 9 out of range"),
+    ({"tgt": "R2D2"}, "unknown robot 'R2D2'"),
+    ({"lam": -1.0}, "--lam must be >= 0"),
+])
+def test_bad_input(kwargs, match, tmp_path):
+    with pytest.raises(XRobotError, match=match):
+        run_transfer(TransferConfig(out=str(tmp_path / "r"), **{**TINY, **kwargs}))
+
+
+def test_demo_file_of_other_controller_is_refused(tiny_run, tmp_path):
+    import shutil
+
+    cfg, _ = tiny_run
+    data = tmp_path / "data"
+    data.mkdir()
+    # a joint-controller file under the osc name: caught before any training
+    shutil.copy(f"{cfg.data_dir}/Sawyer_osc.hdf5", data / "Sawyer_osc.hdf5")
+    import h5py
+
+    with h5py.File(data / "Sawyer_osc.hdf5", "a") as f:
+        f["data"].attrs["controller"] = "joint"
+    with pytest.raises(XRobotError, match="holds 'joint' demos, not 'osc'"):
+        run_transfer(TransferConfig(data_dir=str(data), out=str(tmp_path / "r"), **TINY))
