@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 
 from xrobot.errors import XRobotError
@@ -140,8 +141,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     _setup_runtime()
+    # `kill` (SIGTERM) stops as cleanly as Ctrl-C: the current demo or epoch is abandoned, all
+    # complete work is kept and the run says it is incomplete.
+    signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -66,18 +66,19 @@ class LoadedPolicy:
 
         Returns float32 ``[A]`` or ``[N, A]`` in [-1, 1], matching the input's batching.
         """
-        if not 0 <= int(domain) < self.model.num_domains:
+        domain, task = int(domain), int(task)
+        if not 0 <= domain < self.model.num_domains:
             raise bad_choice("domain", domain, range(self.model.num_domains))
-        if not 0 <= int(task) < self.model.num_tasks:
+        if not 0 <= task < self.model.num_tasks:
             raise bad_choice("task", task, range(self.model.num_tasks))
         state = np.asarray(state, dtype=np.float32)
-        single = state.ndim == 1
-        if state.ndim not in (1, 2) or state.shape[-1] != self.model.state_dims[int(domain)]:
-            raise XRobotError(f"domain {domain} expects states of shape [{self.state_dims[int(domain)]}]"
-                              f" or [N, {self.state_dims[int(domain)]}], got {state.shape}")
-        s = torch.from_numpy(np.ascontiguousarray(
-            self.normalizers[int(domain)].normalize(state.reshape(-1, state.shape[-1])))).to(self.device)
-        action = self.model(s, int(domain), int(task)).cpu().numpy()
+        single, dim = state.ndim == 1, self.model.state_dims[domain]
+        if state.ndim not in (1, 2) or state.shape[-1] != dim:
+            raise XRobotError(f"domain {domain} expects states of shape [{dim}] or [N, {dim}], "
+                              f"got {state.shape}")
+        s = self.normalizers[domain].normalize(state.reshape(-1, dim))
+        s = torch.from_numpy(np.ascontiguousarray(s)).to(self.device)
+        action = self.model(s, domain, task).cpu().numpy()
         return action[0] if single else action
 
 
@@ -88,6 +89,7 @@ def save_checkpoint(path: str | Path, model: LatentPolicyModel, cfg: AlignConfig
     ``meta`` must be JSON-serialisable (env metadata, robot names, target task, run info...).
     """
     cfg.validate()
+    cfg.check_architecture(model.cfg)  # the file rebuilds the network from cfg
     try:
         meta_json = json.dumps(meta or {}, sort_keys=True)
     except TypeError as err:

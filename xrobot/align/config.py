@@ -8,8 +8,8 @@ from typing import Any, ClassVar
 
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["AlignConfig", "METHODS", "ACTIVATIONS", "ALIGN_LOSSES", "ADV_FORMS", "DEVICES",
-           "PRESETS"]
+__all__ = ["AlignConfig", "ARCHITECTURE_FIELDS", "METHODS", "ACTIVATIONS", "ALIGN_LOSSES",
+           "ADV_FORMS", "DEVICES", "PRESETS"]
 
 METHODS = ("ours", "ours-s")
 ACTIVATIONS = ("relu", "mish")
@@ -17,6 +17,10 @@ ALIGN_LOSSES = ("adversarial",)  # "mmd" is the planned second entry
 ADV_FORMS = ("confusion", "minimax")
 DEVICES = ("auto", "cpu", "cuda")
 PRESETS = ("paper", "maze-d", "maze-mr")
+#: Fields that shape the networks: a model and the config it is trained and saved with must agree.
+ARCHITECTURE_FIELDS = ("method", "hidden", "enc_layers", "policy_layers", "dec_layers",
+                       "latent_dim", "activation", "tanh_components", "disc_hidden", "disc_layers",
+                       "task_conditioned_disc")
 
 
 @dataclass
@@ -145,6 +149,17 @@ class AlignConfig:
         if not self.use_bc and self.lam == 0:
             raise XRobotError("use_bc=False with lam=0 leaves nothing to train; set lam > 0")
         return self
+
+    def check_architecture(self, model_cfg: "AlignConfig") -> None:
+        """Raise if ``self`` would describe a different network than ``model_cfg`` (the model's).
+
+        Training fields (lr, epochs, lam, ...) may differ between phases; architecture fields may
+        not: the checkpoint rebuilds the network from the config it stores.
+        """
+        diff = [f"{f}={getattr(self, f)!r} (model: {getattr(model_cfg, f)!r})"
+                for f in ARCHITECTURE_FIELDS if getattr(self, f) != getattr(model_cfg, f)]
+        if diff:
+            raise XRobotError("config does not match the model's architecture: " + ", ".join(diff))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict of every field."""

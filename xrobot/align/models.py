@@ -15,6 +15,7 @@ each group goes through its own layers, results are put back in order).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable
 
 import torch
@@ -156,7 +157,7 @@ class LatentPolicyModel(nn.Module):
         if min(state_dims) < 1 or min(action_dims) < 1 or num_tasks < 1:
             raise XRobotError(f"dimensions must be positive: state_dims={state_dims}, "
                               f"action_dims={action_dims}, num_tasks={num_tasks}")
-        self.cfg = cfg
+        self.cfg = dataclasses.replace(cfg)  # a private copy: later edits to cfg cannot desync it
         self.state_dims, self.action_dims, self.num_tasks = state_dims, action_dims, int(num_tasks)
         self.encoder = StateEncoder(state_dims, cfg)
         self.policy_net = CommonPolicy(self.num_tasks, cfg)
@@ -208,11 +209,11 @@ class LatentPolicyModel(nn.Module):
         return self.decode(self.policy(self.encode(s, d), k), d, s)
 
     def discriminate(self, z: torch.Tensor, k: int | torch.Tensor | None = None) -> torch.Tensor:
-        """Domain logits ``[N, D]`` of ``q(d | z [, k])`` (``k`` ignored when not task-conditioned)."""
+        """Domain logits ``[N, D]`` of ``q(d | z [, k])``; ``k`` is ignored if not task-conditioned."""
         tasks = None if k is None else self._tasks(k, len(z), z.device)
         return self.discriminator(z, tasks)
 
-    # -- helpers -------------------------------------------------------------------------------------
+    # -- helpers ----------------------------------------------------------------------------------
     def _check_domain(self, d: int) -> int:
         if not 0 <= d < self.num_domains:
             raise bad_choice("domain", d, range(self.num_domains))

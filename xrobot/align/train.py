@@ -115,6 +115,7 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     samples_per_s`` (samples = state-action pairs through the model, all domains together).
     """
     cfg = (cfg or model.cfg).validate()
+    cfg.check_architecture(model.cfg)
     if not domains:
         raise XRobotError("align needs the data of at least one domain")
     ids = sorted(d.domain for d in domains)
@@ -201,6 +202,7 @@ def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None 
     ``max_steps_per_epoch``). Returns per-epoch ``bc_loss, steps, samples, wall_s, samples_per_s``.
     """
     cfg = (cfg or model.cfg).validate()
+    cfg.check_architecture(model.cfg)
     data = source.select_tasks(task) if task is not None else source
     _check_data(model, data)
 

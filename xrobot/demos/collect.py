@@ -231,7 +231,8 @@ def _collect_into(writer: DemoWriter, cfg: CollectConfig, spec: EnvSpec, out: Pa
                           if need[k] - pending[k] > 0 and next_attempt[k] < max_attempts[k]]
             if not open_tasks:
                 return
-            k = min(open_tasks, key=lambda t: (pending[t], t))
+            # fill tasks evenly, so an interrupted collection has some of every task
+            k = min(open_tasks, key=lambda t: (result.kept[t] + pending[t], t))
             render = spec.render and videos_done + videos_in_flight < cfg.video
             videos_in_flight += render
             fut = pool.submit(run_episode, spec, k, next_attempt[k], cfg.seed, render)

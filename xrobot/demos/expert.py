@@ -2,8 +2,9 @@
 turned into the robot's actions.
 
 ``osc``: the action is the clipped, scaled gripper-position error, as an OSC_POSITION delta.
-``joint``: mink differential IK turns the next Cartesian step into joint-position deltas for the
-JOINT_POSITION controller, so the robots' action spaces differ (Sawyer 8-D, UR5e 7-D).
+``joint``: mink differential IK turns a proportional Cartesian step into joint-position deltas for
+the JOINT_POSITION controller (see :class:`_JointIK` for how the controller's delta semantics are
+compensated), so the robots' action spaces differ (Sawyer 8-D, UR5e 7-D).
 
 The expert reads the cube position from the simulator (it is privileged); the policies trained on
 its demonstrations see only the robot's proprioception and the task id.
@@ -41,8 +42,21 @@ class ExpertParams:
     """Control steps of continuous success before the demonstration ends."""
     gain: float = 10.0
     """OSC action per metre of error (an action of 1 moves the goal 5 cm)."""
-    max_step: float = 0.04
-    """Largest Cartesian step per control step in joint mode (metres)."""
+    pos_gain: float = 5.0
+    """Joint mode: commanded gripper speed per metre of position error (1/s); saturating joints
+    scale the whole motion down, so the far approach runs at the arm's top speed."""
+    ori_gain: float = 5.0
+    """Joint mode: commanded angular speed per radian of orientation error (1/s)."""
+    posture_cost: float = 1e-2
+    """Joint mode: weight of the pull towards the start configuration (null space of 7-DoF arms)."""
+    ik_damping: float = 1e-3
+    """Joint mode: Levenberg-Marquardt damping of the IK step (keeps it finite near singularities)."""
+    robotiq_open: float = -0.6
+    """Joint mode, Robotiq 85 gripper: robosuite gripper command level (-1 fully open, 1 closed) at
+    which the gripper is held open. Fully open, the model's fingers press on their joint limits and
+    its coupling tendon on its range, and under JOINT_POSITION's compliant arm that stiff contact set
+    can start a growing finger oscillation that ends in a MuJoCo state reset. -0.6 leaves the pads
+    10.6 cm apart (12.5 cm fully open) for the 4 cm cube."""
 
 
 class LiftExpert:
@@ -53,8 +67,12 @@ class LiftExpert:
         self.p = params or ExpertParams()
         self.controller = env._xrobot_spec.controller
         self._ik = None
+        self._open_level = None
         if self.controller == "joint":
-            self._ik = _JointIK(env)
+            self._ik = _JointIK(env, self.p)
+            gripper = env.robots[0].gripper["right"]
+            if type(gripper).__name__.startswith("Robotiq85"):
+                self._gripper, self._open_level = gripper, self.p.robotiq_open
 
     def reset(self) -> None:
         self.phase = "approach"
@@ -75,8 +93,10 @@ class LiftExpert:
         if self.controller == "osc":
             arm = np.clip(self.p.gain * (target - eef), -1.0, 1.0)
         else:
-            step = np.clip(target - eef, -self.p.max_step, self.p.max_step)
-            arm = self._ik.joint_action(eef + step)
+            arm = self._ik.joint_action(target)
+            if grip == OPEN and self._open_level is not None:
+                # robosuite's gripper command is incremental (sign only): stop at the open level
+                grip = OPEN if self._gripper.current_action[0] > self._open_level + 1e-6 else 0.0
         return np.concatenate([arm, [grip]])
 
     def _set(self, phase: str) -> None:
@@ -111,36 +131,85 @@ class LiftExpert:
 
 
 class _JointIK:
-    """One differential-IK step per control step: joint deltas that move the gripper to a Cartesian
-    target with the orientation it had at the start of the episode."""
+    """Joint-position deltas that move the gripper towards a Cartesian target, keeping the orientation
+    it had at the start of the episode.
 
-    def __init__(self, env):
+    robosuite's JOINT_POSITION controller sets its goal to the *measured* joint positions plus the
+    action times ``output_max``, and tracks it with a mass-scaled PD (kp, kd = 2 sqrt(kp)) for one
+    control period. The goal is forgotten at the next step, so an action is in effect a joint
+    *velocity* command: holding action ``a`` settles (in 2-3 steps) at
+
+        qdot = a * output_max * kp / (kd + kp * T / 2)          (0.16 rad/s at a = 1, kp = 50, T = 0.05 s)
+
+    i.e. the joints move only about 16 % of the commanded delta per step. Each step this class
+
+    * reads the arm's measured joint positions (closing the loop on the real state; the other joints
+      of the model, gripper and cube, are pinned to in-range values so that they cannot trigger
+      mink's joint-limit handling),
+    * asks for a Cartesian step of ``pos_gain * T`` times the position error and an orientation step
+      of ``ori_gain * T`` times the orientation error (both well below the deadbeat gain of 1, which
+      the controller's 2-step lag would turn into an oscillation),
+    * solves one mink differential-IK step for it over the control period ``T``, with joint limits,
+      light Levenberg-Marquardt damping (singularities) and a weak posture task towards the start
+      configuration (the null space of 7-DoF arms),
+    * converts the joint velocity into the action by the velocity model above, and scales the whole
+      vector down uniformly when a joint would exceed the controller's range: clipping each joint on
+      its own (as before) changes the direction of the motion and tilts and twists the gripper.
+    """
+
+    def __init__(self, env, params: ExpertParams):
         import mink
+        import mujoco
 
         self.env = env
+        self.p = params
         model = env.sim.model._model
         robot = env.robots[0]
         joints = [model.joint(j).id for j in robot.robot_model.joints]
         self.qpos_idx = np.array([model.jnt_qposadr[j] for j in joints])
         self.dof_idx = np.array([model.jnt_dofadr[j] for j in joints])
         ctrl = robot.part_controllers["right"]
-        self.output_max = float(np.max(np.abs(ctrl.output_max)))
-        self.config = mink.Configuration(model)
-        self.task = mink.FrameTask("gripper0_right_grip_site", "site", position_cost=1.0,
-                                   orientation_cost=0.5)
+        self.dt = 1.0 / float(ctrl.control_freq)
+        kp, kd = np.asarray(ctrl.kp, float), np.asarray(ctrl.kd, float)
+        self.vel_per_action = np.abs(ctrl.output_max) * kp / (kd + kp * self.dt / 2.0)
+        # every joint but the arm's at a fixed, in-range value: the grip site depends on the arm only
+        q = model.qpos0.copy()
+        for j in range(model.njnt):
+            if model.jnt_limited[j] and model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE,
+                                                                 mujoco.mjtJoint.mjJNT_SLIDE):
+                a = model.jnt_qposadr[j]
+                q[a] = np.clip(q[a], *model.jnt_range[j])
+        self.q_fixed = q
+        self.config = mink.Configuration(model, q)
+        self.site = "gripper0_right_grip_site"
+        self.task = mink.FrameTask(self.site, "site", position_cost=1.0, orientation_cost=1.0)
+        posture_cost = np.zeros(model.nv)
+        posture_cost[self.dof_idx] = params.posture_cost
+        self.posture = mink.PostureTask(model, cost=posture_cost)
         self.limits = [mink.ConfigurationLimit(model)]
         self.mink = mink
 
+    def _update(self) -> None:
+        q = self.q_fixed.copy()
+        q[self.qpos_idx] = self.env.sim.data.qpos[self.qpos_idx]
+        self.config.update(q)
+
     def reset(self) -> None:
-        self.config.update(np.array(self.env.sim.data.qpos))
-        self.rotation = self.config.get_transform_frame_to_world("gripper0_right_grip_site", "site").rotation()
+        self._update()
+        self.rotation = self.config.get_transform_frame_to_world(self.site, "site").rotation()
+        self.posture.set_target(self.config.q)
 
     def joint_action(self, target_pos: np.ndarray) -> np.ndarray:
-        mink = self.mink
-        self.config.update(np.array(self.env.sim.data.qpos))
-        self.task.set_target(mink.SE3.from_rotation_and_translation(self.rotation, target_pos))
-        dt = 1.0
-        vel = mink.solve_ik(self.config, [self.task], dt=dt, solver="quadprog", damping=1e-2,
-                            limits=self.limits)
-        dq = vel[self.dof_idx] * dt
-        return np.clip(dq / self.output_max, -1.0, 1.0)
+        mink, p = self.mink, self.p
+        self._update()
+        pose = self.config.get_transform_frame_to_world(self.site, "site")
+        step = p.pos_gain * self.dt * (np.asarray(target_pos) - pose.translation())
+        rot_err = (pose.rotation().inverse() @ self.rotation).log()  # body frame, rad
+        rotation = pose.rotation() @ mink.SO3.exp(p.ori_gain * self.dt * rot_err)
+        self.task.set_target(mink.SE3.from_rotation_and_translation(rotation, pose.translation() + step))
+        vel = mink.solve_ik(self.config, [self.task, self.posture], dt=self.dt, solver="quadprog",
+                            damping=p.ik_damping, limits=self.limits)
+        action = vel[self.dof_idx] / self.vel_per_action
+        peak = np.max(np.abs(action))
+        return action / peak if peak > 1.0 else action
+
