@@ -103,3 +103,31 @@ def test_bad_input(kwargs, match):
     cfg = CollectConfig(**{"robot": "UR5e", "tasks": [0], "episodes": 1, **kwargs})
     with pytest.raises(XRobotError, match=match):
         collect(cfg)
+
+
+def test_killed_collection_resumes(tmp_path):
+    """SIGTERM mid-collection: exit 130, every complete demo kept, the rerun completes the rest."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "killed.hdf5"
+    cmd = [sys.executable, "-m", "xrobot.cli", "collect", "--robot", "UR5e", "--tasks", "0,4",
+           "--episodes", "6", "--out", str(out), "--no-progress", "--seed", "7"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and (not out.exists() or out.stat().st_size < 200_000):
+        time.sleep(0.5)  # wait until a few demos have landed
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "rerun the same command to resume" in stdout
+    with DemoFile(out) as f:
+        partial = f.count_by_task()
+    assert 0 < sum(partial.values()) < 12
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    with DemoFile(out) as f:
+        assert f.count_by_task() == {0: 6, 4: 6}
