@@ -1,0 +1,496 @@
+"""xrobot.align on synthetic data: the method's properties, not only that the code runs.
+
+The synthetic problem (``Problem``) has a 2-D latent position x and nine goal-reaching tasks on a
+3 x 3 grid of goals (as the Lift block grid): the expert action is ``clip(3 (g_k - x), -1, 1)``.
+Domain 0 observes ``A0 x + b0`` (4-D), domain 1 ``A1 x + b1`` (5-D), fixed random affine maps;
+domain 1's actions are domain 0's rotated by 90 degrees (axes swapped, one inverted, as Maze2D-OA).
+The target task is a *corner* goal: reaching it is an extrapolation from the eight proxy tasks, the
+case where BC alone (lam=0) does not transfer on this problem (a centre goal transfers without
+alignment too, as the paper's Table 3 reports for Maze2D).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from xrobot.align import (FORMAT_VERSION, AlignConfig, DomainData, LatentPolicyModel,
+                          LoadedPolicy, Normalizer, adapt, align, fit_normalizers, load_checkpoint,
+                          matmul_gflops, resolve_device, save_checkpoint, seed_everything,
+                          training_flops_per_sample)
+from xrobot.align.losses import adversarial_loss, discriminator_loss
+from xrobot.errors import XRobotError
+
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Tiny networks train fastest on one thread; restored so other test modules are unaffected."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+GOALS = np.array([[x, y] for y in (-0.6, 0.0, 0.6) for x in (-0.6, 0.0, 0.6)], np.float32)
+HORIZON = 10  # short episodes: many en-route states, so every region near a goal is visited
+TARGET = 0  # a corner of the goal grid
+PROXY = [k for k in range(9) if k != TARGET]
+
+
+class Problem:
+    """Two domains observing the same latent goal-reaching process through different linear maps."""
+
+    def __init__(self, seed: int = 0):
+        self.rng = np.random.default_rng(1000 + seed)
+        self.maps = [(self.rng.normal(size=(4, 2)), self.rng.normal(size=4)),
+                     (self.rng.normal(size=(5, 2)), self.rng.normal(size=5))]
+
+    def state(self, x: np.ndarray, d: int) -> np.ndarray:
+        a, b = self.maps[d]
+        return (x @ a.T + b).astype(np.float32)
+
+    @staticmethod
+    def action(a: np.ndarray, d: int) -> np.ndarray:
+        return a if d == 0 else np.stack([-a[:, 1], a[:, 0]], axis=1)
+
+    def rollouts(self, task: int, n_traj: int, horizon: int = HORIZON) -> tuple[np.ndarray, np.ndarray]:
+        xs, acts = [], []
+        for _ in range(n_traj):
+            x = self.rng.uniform(-1, 1, 2).astype(np.float32)
+            for _ in range(horizon):
+                a = np.clip(3.0 * (GOALS[task] - x), -1, 1)
+                xs.append(x.copy())
+                acts.append(a)
+                x = x + 0.15 * a + self.rng.normal(0, 0.02, 2).astype(np.float32)
+        return np.array(xs, np.float32), np.array(acts, np.float32)
+
+    def data(self, d: int, tasks: list[int], n_traj: int = 60) -> DomainData:
+        parts = [(self.rollouts(k, n_traj), k) for k in tasks]
+        x = np.concatenate([p[0][0] for p in parts])
+        a = np.concatenate([p[0][1] for p in parts])
+        k = np.concatenate([np.full(len(p[0][0]), p[1]) for p in parts])
+        return DomainData(self.state(x, d), self.action(a, d), k, d)
+
+
+def small_cfg(**kw) -> AlignConfig:
+    base = dict(hidden=64, latent_dim=16, enc_layers=2, policy_layers=2, dec_layers=2,
+                disc_hidden=64, lr=3e-4, batch_size=128, align_epochs=20, adapt_epochs=40,
+                device="cpu")
+    return AlignConfig(**{**base, **kw})
+
+
+def zero_shot_error(model: LatentPolicyModel, norm: Normalizer, data: DomainData, task: int) -> float:
+    with torch.no_grad():
+        pred = model(torch.from_numpy(norm.normalize(data.states)), data.domain, task).numpy()
+    return float(((pred - data.actions) ** 2).mean())
+
+
+def correspondence_error(model: LatentPolicyModel, norms: list[Normalizer], prob: Problem) -> float:
+    """Mean ||phi_0(s_0(x)) - phi_1(s_1(x))||^2 over the same latent x, relative to Var(z_0).
+
+    0 = corresponding states of both domains are encoded to the same z; ~1 or more = no alignment.
+    """
+    x = np.random.default_rng(5).uniform(-1, 1, (2000, 2)).astype(np.float32)
+    with torch.no_grad():
+        z = [model.encode(torch.from_numpy(norms[d].normalize(prob.state(x, d))), d).numpy()
+             for d in (0, 1)]
+    return float(((z[0] - z[1]) ** 2).sum(1).mean() / ((z[0] - z[0].mean(0)) ** 2).sum(1).mean())
+
+
+def run_transfer(seed: int = 0) -> dict:
+    """Align with lam=0.5 and lam=0 on the proxy tasks, adapt both on the source's target task."""
+    prob = Problem(seed=seed)
+    raw = [prob.data(0, PROXY), prob.data(1, PROXY)]
+    norms = fit_normalizers(raw)
+    data = [n.apply(d) for n, d in zip(norms, raw)]
+    source_target = norms[0].apply(prob.data(0, [TARGET]))
+    target_eval = prob.data(1, [TARGET], n_traj=40)  # raw: zero_shot_error normalises
+    runs = {}
+    for lam in (0.5, 0.0):
+        cfg = small_cfg(lam=lam, seed=0)
+        seed_everything(cfg.seed)
+        model = LatentPolicyModel([4, 5], [2, 2], 9, cfg)
+        hist = align(model, data, cfg)
+        corr = correspondence_error(model, norms, prob)
+        adapt(model, source_target, cfg)
+        runs[lam] = dict(hist=hist, corr=corr, err=zero_shot_error(model, norms[1], target_eval,
+                                                                   TARGET))
+    # Baseline without alignment at all: random encoder/decoder, only the policy adapted.
+    cfg = small_cfg(seed=0)
+    seed_everything(cfg.seed)
+    untrained = LatentPolicyModel([4, 5], [2, 2], 9, cfg)
+    adapt(untrained, source_target, cfg)
+    runs["untrained"] = dict(err=zero_shot_error(untrained, norms[1], target_eval, TARGET))
+    runs["zero_action"] = dict(err=float((target_eval.actions ** 2).mean()))
+    return runs
+
+
+@pytest.fixture(scope="module")
+def transfer_runs():
+    return run_transfer(seed=0)
+
+
+# -- the method's claims -----------------------------------------------------------------------------
+
+def test_adversarial_term_aligns_latents(transfer_runs):
+    aligned, plain = transfer_runs[0.5], transfer_runs[0.0]
+    # Without the adversarial term the domains' latents are trivially separable ...
+    assert plain["hist"]["disc_accuracy"][-1] > 0.95
+    # ... with it the discriminator is pushed toward chance (0.5 for two domains). Measured on
+    # problem seeds 0-5: 0.55-0.71 (seed 0: 0.61) vs 1.00 at lam=0.
+    assert aligned["hist"]["disc_accuracy"][-1] < 0.75
+    # Corresponding states land nearer each other in z. Relative correspondence error measured on
+    # seeds 0-5: 0.05-0.68 aligned vs 0.25-1.97 at lam=0, ratio 0.11-0.57 (seed 0: 0.06 vs 0.25).
+    assert aligned["corr"] < 0.7 * plain["corr"]
+    # ... while BC on the proxy tasks still fits (0.0014-0.0067).
+    assert aligned["hist"]["bc_loss"][-1] < 0.01
+
+
+def test_zero_shot_transfer_on_held_out_task(transfer_runs):
+    err = transfer_runs[0.5]["err"]
+    # Target-domain action MSE on a task the target domain never showed, after source-only
+    # adaptation. Measured on seeds 0-5: aligned 0.027-0.113 (seed 0: 0.027); random
+    # encoder/decoder with an adapted policy 0.38-0.45 (ratio <= 0.25); zero action 0.34-0.39
+    # (ratio <= 0.30). Against lam=0 (0.04-0.41) alignment wins on 5 of 6 seeds (ratio 0.07-0.34)
+    # but not on all (seed 5: 0.051 vs 0.042), so that comparison is reported, not asserted.
+    assert err < 0.5 * transfer_runs["untrained"]["err"]
+    assert err < 0.4 * transfer_runs["zero_action"]["err"]
+
+
+# -- training mechanics ----------------------------------------------------------------------------
+
+def tiny_problem(state_dims=(4, 5), action_dims=(2, 3), n=(200, 120), tasks=3, seed=0):
+    rng = np.random.default_rng(seed)
+    return [DomainData(rng.normal(size=(m, s)), rng.uniform(-1, 1, size=(m, a)),
+                       rng.integers(0, tasks, size=m), d)
+            for d, (s, a, m) in enumerate(zip(state_dims, action_dims, n))]
+
+
+def tiny_cfg(**kw) -> AlignConfig:
+    base = dict(hidden=16, latent_dim=8, enc_layers=2, policy_layers=2, dec_layers=2,
+                disc_hidden=16, batch_size=32, align_epochs=2, adapt_epochs=2, lr=1e-3,
+                device="cpu")
+    return AlignConfig(**{**base, **kw})
+
+
+def trained_tiny(cfg: AlignConfig, domains=None) -> tuple[LatentPolicyModel, dict]:
+    domains = domains or tiny_problem()
+    seed_everything(cfg.seed)
+    model = LatentPolicyModel([d.state_dim for d in domains], [d.action_dim for d in domains], 4,
+                              cfg)
+    return model, align(model, domains, cfg)
+
+
+def weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def test_adapt_trains_only_the_policy():
+    cfg = tiny_cfg(method="ours-s")
+    model, _ = trained_tiny(cfg)
+    before = weights(model)
+    source = tiny_problem()[0]
+    hist = adapt(model, source, cfg, task=2)
+    after = weights(model)
+    for name in before:
+        same = torch.equal(before[name], after[name])
+        assert same == (not name.startswith("policy_net.")), name
+    assert len(hist["bc_loss"]) == cfg.adapt_epochs
+    # Freezing is scoped to adapt: every parameter is trainable again afterwards.
+    assert all(p.requires_grad for p in model.parameters())
+
+
+def test_adversarial_only_ablation_leaves_policy_and_decoder_untouched():
+    cfg = tiny_cfg(use_bc=False, lam=0.5)
+    seed_everything(cfg.seed)
+    domains = tiny_problem()
+    model = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    before = weights(model)
+    align(model, domains, cfg)
+    after = weights(model)
+    for name in before:
+        changed = not torch.equal(before[name], after[name])
+        assert changed == name.startswith(("encoder.", "discriminator.")), name
+
+
+def test_lam_zero_gives_encoder_no_adversarial_gradient():
+    # With lam=0 alignment is plain multi-domain BC: the discriminator learns but the encoder's
+    # trajectory must not depend on it. Compare against a run whose discriminator is bigger.
+    a, _ = trained_tiny(tiny_cfg(lam=0.0))
+    b, _ = trained_tiny(tiny_cfg(lam=0.0, disc_hidden=32, disc_layers=3))
+    wa, wb = weights(a), weights(b)
+    for name in wa:
+        if not name.startswith("discriminator."):
+            assert torch.equal(wa[name], wb[name]), name
+
+
+def test_same_seed_is_bit_identical_and_seed_matters():
+    strip = lambda h: {k: v for k, v in h.items() if k not in ("wall_s", "samples_per_s")}
+    m1, h1 = trained_tiny(tiny_cfg(seed=3))
+    m2, h2 = trained_tiny(tiny_cfg(seed=3))
+    m3, _ = trained_tiny(tiny_cfg(seed=4))
+    w1, w2, w3 = weights(m1), weights(m2), weights(m3)
+    assert all(torch.equal(w1[k], w2[k]) for k in w1)
+    assert strip(h1) == strip(h2)
+    assert not all(torch.equal(w1[k], w3[k]) for k in w1)
+
+
+def test_balanced_batches_and_epoch_length():
+    domains = tiny_problem(n=(200, 50))
+    _, hist = trained_tiny(tiny_cfg(batch_size=40), domains)
+    # per-domain batch 20; epoch = one pass over the largest domain (200 / 20 = 10 steps)
+    assert hist["steps"] == [10, 10]
+    assert hist["samples"] == [400, 400]
+    assert all(r > 0 for r in hist["samples_per_s"])
+    _, capped = trained_tiny(tiny_cfg(batch_size=40, max_steps_per_epoch=3), domains)
+    assert capped["steps"] == [3, 3]
+    assert set(capped) >= {"bc_loss", "adv_loss", "disc_loss", "disc_accuracy", "wall_s"}
+
+
+def test_progress_callback_gets_every_epoch():
+    rows = []
+    cfg = tiny_cfg()
+    model, _ = trained_tiny(cfg)
+    adapt(model, tiny_problem()[0], cfg, progress=rows.append)
+    assert [(r["phase"], r["epoch"], r["epochs"]) for r in rows] == [("adapt", 1, 2),
+                                                                     ("adapt", 2, 2)]
+
+
+# -- model structure -----------------------------------------------------------------------------------
+
+def test_different_dims_per_domain():
+    cfg = tiny_cfg()
+    model = LatentPolicyModel([32, 37], [8, 7], 9, cfg)
+    for d, (s, a) in enumerate([(32, 8), (37, 7)]):
+        x = torch.randn(5, s)
+        z = model.encode(x, d)
+        assert z.shape == (5, cfg.latent_dim)
+        out = model(x, d, 2)
+        assert out.shape == (5, a) and out.abs().max() <= 1
+    with pytest.raises(XRobotError, match="37 features"):
+        model.encode(torch.randn(5, 32), 1)
+    with pytest.raises(XRobotError, match="domain"):
+        model.encode(torch.randn(5, 32), 2)
+    # training runs with these sizes
+    domains = tiny_problem(state_dims=(32, 37), action_dims=(8, 7), tasks=9)
+    seed_everything(0)
+    model = LatentPolicyModel([32, 37], [8, 7], 9, cfg)
+    assert len(align(model, domains, cfg)["bc_loss"]) == 2
+
+
+def test_grouped_domain_batch_matches_per_domain_calls():
+    cfg = tiny_cfg()
+    model = LatentPolicyModel([6, 6], [3, 3], 2, cfg)
+    s = torch.randn(10, 6)
+    d = torch.tensor([0, 1, 1, 0, 1, 0, 0, 1, 1, 0])
+    z = model.encode(s, d)
+    for dom in (0, 1):
+        assert torch.allclose(z[d == dom], model.encode(s[d == dom], dom), atol=1e-6)
+    k = torch.randint(0, 2, (10,))
+    a = model(s, d, k)
+    for dom in (0, 1):
+        m = d == dom
+        assert torch.allclose(a[m], model(s[m], dom, k[m]), atol=1e-6)
+
+
+def test_ours_and_ours_s_decoder_inputs():
+    ours = LatentPolicyModel([32, 37], [4, 4], 9, tiny_cfg(method="ours"))
+    ours_s = LatentPolicyModel([32, 37], [4, 4], 9, tiny_cfg(method="ours-s"))
+    assert [m.in_features for m in ours.decoder.inputs] == [8, 8]
+    assert [m.in_features for m in ours_s.decoder.inputs] == [8 + 32, 8 + 37]
+    az = torch.randn(3, 8)
+    assert ours.decode(az, 0).shape == (3, 4)  # no state needed
+    with pytest.raises(XRobotError, match="ours-s"):
+        ours_s.decode(az, 0)
+    assert ours_s.decode(az, 1, torch.randn(3, 37)).shape == (3, 4)
+
+
+def test_discriminator_task_conditioning():
+    cond = LatentPolicyModel([4], [2], 5, tiny_cfg(task_conditioned_disc=True))
+    plain = LatentPolicyModel([4], [2], 5, tiny_cfg(task_conditioned_disc=False))
+    assert cond.discriminator.net[0].in_features == 8 + 5
+    assert plain.discriminator.net[0].in_features == 8
+    z = torch.randn(4, 8)
+    assert not torch.equal(cond.discriminate(z, 0), cond.discriminate(z, 3))
+    assert torch.equal(plain.discriminate(z, 0), plain.discriminate(z, 3))
+    with pytest.raises(XRobotError, match="task"):
+        cond.discriminate(z)
+
+
+def test_tanh_components_and_activation():
+    m = LatentPolicyModel([4], [2], 3, tiny_cfg(tanh_components=True, activation="mish"))
+    assert isinstance(m.encoder.trunk[-1], torch.nn.Tanh)
+    assert isinstance(m.policy_net.net[-1], torch.nn.Tanh)
+    assert any(isinstance(x, torch.nn.Mish) for x in m.modules())
+    m = LatentPolicyModel([4], [2], 3, tiny_cfg())
+    assert not isinstance(m.encoder.trunk[-1], torch.nn.Tanh)
+    # hidden-layer counts: enc_layers Linear+act blocks before the output layer
+    m = LatentPolicyModel([4], [2], 3, AlignConfig.preset("maze-mr"))
+    linears = lambda mod: sum(isinstance(x, torch.nn.Linear) for x in mod.modules())
+    assert linears(m.encoder) == 4 + 1 and linears(m.policy_net) == 6 + 1
+    assert linears(m.decoder) == 4 + 1
+
+
+def test_adversarial_loss_forms():
+    d = torch.tensor([0, 1, 1])
+    uniform = torch.zeros(3, 2)
+    assert adversarial_loss(uniform, d, "confusion").abs() < 1e-6  # optimum = max entropy
+    confident = torch.tensor([[5.0, -5.0], [5.0, -5.0], [-5.0, 5.0]])
+    assert adversarial_loss(confident, d, "confusion") > 1.0
+    expected = torch.log_softmax(confident, -1)[torch.arange(3), d].mean()
+    assert torch.allclose(adversarial_loss(confident, d, "minimax"), expected)
+    # the discriminator's loss is ordinary cross-entropy
+    assert torch.allclose(discriminator_loss(uniform, d), torch.tensor(np.log(2.0), dtype=torch.float32))
+    with pytest.raises(XRobotError, match="adv_form"):
+        adversarial_loss(uniform, d, "wasserstein")
+
+
+# -- config, data, device ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("field,value,needle", [
+    ("method", "gama", "ours-s"), ("activation", "gelu", "mish"), ("device", "tpu", "cuda"),
+    ("align_loss", "mmd", "adversarial"), ("adv_form", "wgan", "confusion"),
+    ("hidden", 0, "hidden"), ("lam", -1.0, "lam"), ("lr", 0.0, "lr"),
+    ("max_steps_per_epoch", 0, "max_steps_per_epoch"), ("align_epochs", -1, "align_epochs"),
+])
+def test_config_validation_names_the_field(field, value, needle):
+    with pytest.raises(XRobotError) as err:
+        AlignConfig(**{field: value}).validate()
+    msg = str(err.value)
+    assert needle in msg and (repr(value) in msg or str(value) in msg)
+    if isinstance(value, str):
+        assert field in msg
+
+
+def test_config_presets_and_round_trip():
+    paper = AlignConfig.preset("paper")
+    assert paper == AlignConfig()
+    assert (paper.hidden, paper.lr, paper.batch_size, paper.lam) == (256, 1e-4, 256, 0.5)
+    md = AlignConfig.preset("maze-d")
+    assert (md.activation, md.hidden, md.latent_dim, md.lr, md.batch_size, md.align_epochs,
+            md.tanh_components) == ("mish", 512, 512, 2e-4, 512, 40, True)
+    assert (md.enc_layers, md.policy_layers, md.dec_layers) == (3, 5, 3)
+    mr = AlignConfig.preset("maze-mr", seed=7)
+    assert (mr.enc_layers, mr.policy_layers, mr.dec_layers, mr.seed) == (4, 6, 4, 7)
+    assert AlignConfig.from_dict(json.loads(json.dumps(mr.to_dict()))) == mr
+    with pytest.raises(XRobotError, match="maze-mr"):
+        AlignConfig.preset("maze-x")
+    with pytest.raises(XRobotError, match="hiden"):
+        AlignConfig.from_dict({"hiden": 3})
+    with pytest.raises(XRobotError, match="use_bc"):
+        AlignConfig(use_bc=False, lam=0.0).validate()
+    # training fields may change between phases, architecture fields may not
+    model = LatentPolicyModel([4], [2], 2, tiny_cfg())
+    tiny_cfg(lr=5.0, lam=0.1).check_architecture(model.cfg)
+    with pytest.raises(XRobotError, match="hidden=32 \\(model: 16\\)"):
+        align(model, tiny_problem(state_dims=(4,), action_dims=(2,), n=(10,), tasks=2),
+              tiny_cfg(hidden=32))
+
+
+def test_normalizer():
+    rng = np.random.default_rng(0)
+    states = rng.normal(3.0, 2.0, size=(500, 3)).astype(np.float32)
+    states[:, 2] = 1.5  # a constant feature: std floored, not divided by zero
+    norm = Normalizer.fit(states)
+    out = norm.normalize(states)
+    assert np.allclose(out[:, :2].mean(0), 0, atol=1e-5) and np.allclose(out[:, :2].std(0), 1, atol=1e-4)
+    assert np.all(out[:, 2] == 0) and norm.std[2] == np.float32(1e-2)
+    assert np.allclose(norm.denormalize(out), states, atol=1e-5)
+    again = Normalizer.from_state_dict(json.loads(json.dumps(norm.state_dict())))
+    assert np.array_equal(again.mean, norm.mean) and np.array_equal(again.std, norm.std)
+    assert norm.normalize(states[0]).shape == (3,)
+    with pytest.raises(XRobotError, match="features"):
+        norm.normalize(np.zeros(4))
+
+
+def test_data_validation_errors():
+    with pytest.raises(XRobotError, match="same length"):
+        DomainData(np.zeros((3, 2)), np.zeros((2, 1)), np.zeros(3), 0)
+    d = DomainData(np.zeros((3, 2)), np.zeros((3, 1)), [0, 0, 1], 0)
+    with pytest.raises(XRobotError, match="tasks present: 0, 1"):
+        d.select_tasks(5)
+    model = LatentPolicyModel([2], [1], 2, tiny_cfg())
+    bad = DomainData(np.zeros((3, 2)), np.full((3, 1), 2.0), [0, 0, 1], 0)
+    with pytest.raises(XRobotError, match=r"\[-1, 1\]"):
+        align(model, [bad], tiny_cfg())
+    with pytest.raises(XRobotError, match="model domain 0..0"):
+        align(model, [DomainData(np.zeros((3, 2)), np.zeros((3, 1)), [0, 0, 1], 1)], tiny_cfg())
+    with pytest.raises(XRobotError, match="task id 3"):
+        adapt(model, DomainData(np.zeros((3, 2)), np.zeros((3, 1)), [3, 3, 3], 0), tiny_cfg())
+
+
+def test_resolve_device():
+    if torch.cuda.is_available():
+        pytest.skip("this test describes a machine without a GPU")
+    assert resolve_device("auto") == torch.device("cpu")
+    assert resolve_device("cpu") == torch.device("cpu")
+    with pytest.raises(XRobotError, match="no CUDA"):
+        resolve_device("cuda")
+    with pytest.raises(XRobotError, match="auto"):
+        resolve_device("gpu")
+
+
+def test_throughput_helpers():
+    assert matmul_gflops("cpu", n=128, repeats=3) > 0
+    model = LatentPolicyModel([32, 37], [4, 4], 9, AlignConfig())
+    # encoder + policy + decoder + 2x discriminator Linear MACs, x6 (fwd + bwd)
+    assert 5e6 < training_flops_per_sample(model) < 8e6
+
+
+# -- checkpoints -----------------------------------------------------------------------------------------
+
+def test_checkpoint_round_trip_is_exact(tmp_path):
+    domains = tiny_problem(state_dims=(4, 5), action_dims=(2, 3))
+    norms = fit_normalizers(domains)
+    cfg = tiny_cfg(method="ours-s")
+    model, _ = trained_tiny(cfg, [n.apply(d) for n, d in zip(norms, domains)])
+    meta = {"robots": ["Sawyer", "UR5e"], "target_task": 2, "env": {"horizon": 500}}
+    live = LoadedPolicy(model, cfg, norms, meta)
+    path = save_checkpoint(tmp_path / "run" / "model.pt", model, cfg, norms, meta)
+    loaded = load_checkpoint(path)
+    assert loaded.config == cfg and loaded.meta == meta
+    assert loaded.state_dims == [4, 5] and loaded.action_dims == [2, 3] and loaded.num_tasks == 4
+    w0, w1 = weights(model), weights(loaded.model)
+    assert all(torch.equal(w0[k], w1[k]) for k in w0)
+    for d in (0, 1):
+        raw = domains[d].states[:7] * 3 + 1
+        assert np.array_equal(loaded.act(raw, d, 2), live.act(raw, d, 2))
+        single = loaded.act(raw[0], d, 2)
+        assert single.shape == (domains[d].action_dim,) and single.dtype == np.float32
+        assert np.array_equal(single, loaded.act(raw[:1], d, 2)[0])
+    with pytest.raises(XRobotError, match="task"):
+        loaded.act(raw, 0, 9)
+    with pytest.raises(XRobotError, match="expects states"):
+        loaded.act(np.zeros(3), 0, 0)
+
+
+def test_checkpoint_version_mismatch_and_garbage(tmp_path):
+    model = LatentPolicyModel([4], [2], 2, tiny_cfg())
+    path = save_checkpoint(tmp_path / "m.pt", model, tiny_cfg(), [Normalizer(np.zeros(4), np.ones(4))])
+    payload = torch.load(path, weights_only=True)
+    payload["format_version"] = FORMAT_VERSION + 1
+    torch.save(payload, path)
+    with pytest.raises(XRobotError) as err:
+        load_checkpoint(path)
+    assert f"version {FORMAT_VERSION + 1}" in str(err.value)
+    assert f"version {FORMAT_VERSION}" in str(err.value).split("reads")[1]
+    (tmp_path / "junk.pt").write_text("not a checkpoint")
+    with pytest.raises(XRobotError, match="not a readable"):
+        load_checkpoint(tmp_path / "junk.pt")
+    with pytest.raises(XRobotError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+    with pytest.raises(XRobotError, match="JSON"):
+        save_checkpoint(tmp_path / "x.pt", model, tiny_cfg(),
+                        [Normalizer(np.zeros(4), np.ones(4))], {"bad": object()})
+
+
+def test_align_imports_neither_robosuite_nor_maze():
+    code = ("import sys, xrobot.align; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('robosuite', 'maze', 'mujoco')]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True)
