@@ -240,6 +240,7 @@ def run_transfer(cfg: TransferConfig) -> dict:
         align_hist = align(model, [normalizers[0].apply(src_proxy), normalizers[1].apply(tgt_proxy)],
                            acfg, progress=_progress_bar("align", cfg.progress))
         metrics["phases"]["align"] = {"seconds": time.time() - t, "history": align_hist}
+        metrics["throughput"] = _throughput(model, align_hist, device)
         phases.append("align")
         run.set_status("running", phases=phases)
 
@@ -279,6 +280,17 @@ def run_transfer(cfg: TransferConfig) -> dict:
         raise
 
 
+def _throughput(model, align_hist: dict, device) -> dict:
+    """Alignment samples/s beside the machine's float32 matmul rate, measured in the same run."""
+    from xrobot.align import matmul_gflops, training_flops_per_sample
+
+    sps = float(np.mean(align_hist["samples_per_s"])) if align_hist.get("samples_per_s") else 0.0
+    flops = training_flops_per_sample(model)
+    gflops = matmul_gflops(device)
+    return {"device": str(device), "align_samples_per_s": sps, "matmul_gflops": gflops,
+            "training_gflops": sps * flops / 1e9, "flops_per_sample": flops}
+
+
 def _write_metrics_and_report(run: RunDir, metrics: dict, cfg: TransferConfig, acfg,
                               incomplete: bool = False) -> None:
     from xrobot.report import write_report
@@ -301,12 +313,14 @@ def _charts(metrics: dict) -> list[tuple[str, dict]]:
     out = []
     align_h = metrics.get("phases", {}).get("align", {}).get("history", {})
     adapt_h = metrics.get("phases", {}).get("adapt", {}).get("history", {})
-    if align_h:
-        out.append(("alignment: losses", {k: align_h[k] for k in ("bc_loss", "adv_loss", "disc_loss") if k in align_h}))
-        if "disc_accuracy" in align_h:
-            out.append(("alignment: discriminator accuracy", {"disc_accuracy": align_h["disc_accuracy"]}))
-    if adapt_h:
-        out.append(("adaptation: BC loss", {k: adapt_h[k] for k in ("bc_loss",) if k in adapt_h}))
+    # one chart per curve: the losses live on very different scales
+    for key, title in (("bc_loss", "alignment: BC loss"), ("adv_loss", "alignment: adversarial loss"),
+                       ("disc_loss", "alignment: discriminator loss"),
+                       ("disc_accuracy", "alignment: discriminator accuracy")):
+        if key in align_h:
+            out.append((title, {key: align_h[key]}))
+    if "bc_loss" in adapt_h:
+        out.append(("adaptation: BC loss", {"bc_loss": adapt_h["bc_loss"]}))
     return out
 
 
@@ -324,8 +338,10 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
     al = ph.get("align", {}).get("history", {})
     if al.get("disc_accuracy"):
         rows.append(("final discriminator accuracy", f"{al['disc_accuracy'][-1]:.3f}"))
-    if al.get("samples_per_s"):
-        rows.append(("alignment throughput", f"{np.mean(al['samples_per_s']):.0f} samples/s"))
+    tp = metrics.get("throughput")
+    if tp:
+        rows.append(("alignment throughput", f"{tp['align_samples_per_s']:.0f} samples/s on {tp['device']} "
+                     f"({tp['training_gflops']:.1f} GFLOP/s of {tp['matmul_gflops']:.1f} GFLOP/s float32 matmul)"))
     for name in ("data", "align", "adapt", "evaluate"):
         if name in ph:
             rows.append((f"{name} time", f"{ph[name]['seconds']:.1f} s"))
@@ -364,7 +380,7 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
     layout = StateLayout.from_json(meta["state_layouts"][robot])
     spec = EnvSpec(**{**meta["env_args"][robot]["xrobot"], "task_id": task}).validate()
     act = lambda state: policy.act(state, domain=domain, task=task)
-    label = f"{meta['src']}->{meta['tgt']} " if robot == meta["tgt"] else ""
+    label = "zero-shot " if robot == meta["tgt"] else ""
     vdir = run.videos if write is False else run.path / "evaluations" / f"{robot}_task{task}_seed{seed}"
     result = evaluate_policy(act, spec, layout, EvalConfig(episodes=episodes, seed=seed, video=video,
                                                            progress=progress), vdir, label=label)

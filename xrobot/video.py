@@ -44,5 +44,9 @@ def caption(frame: np.ndarray, text: str, color: tuple[int, int, int] = (255, 25
     band = max(14, h // 14)
     out[:band] = (out[:band] * 0.35).astype(out.dtype)
     scale = band / 30.0
+    # shrink long captions to fit the frame's width
+    width = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0]
+    if width > w - 8:
+        scale *= (w - 8) / width
     cv2.putText(out, text, (4, int(band * 0.75)), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
     return out

@@ -149,10 +149,9 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
             frames.append(env.render_frame())
             verdict = "UNSTABLE" if ep.unstable else ("SUCCESS" if ep.success else "fail")
             color = (255, 200, 0) if ep.unstable else ((80, 255, 80) if ep.success else (255, 90, 90))
-            text = f"{label}{spec.robot} task {spec.task_id} ep {i} {verdict}"
-            # the verdict shows from the last ~1.5 s on; earlier frames carry the episode index
-            marked = [caption(f, text if j >= len(frames) - 15 else f"{label}{spec.robot} task {spec.task_id} ep {i}",
-                              color if j >= len(frames) - 15 else (255, 255, 255))
+            head = f"{label}{spec.robot} task {spec.task_id} ep {i}"
+            # the verdict shows on the last 15 frames (1.5 s at the default 10 fps)
+            marked = [caption(f, f"{head} {verdict}", color) if j >= len(frames) - 15 else caption(f, head)
                       for j, f in enumerate(frames)]
             path = write_mp4(Path(video_dir) / f"{spec.robot}_task{spec.task_id}_ep{i:03d}.mp4", marked,
                              fps=spec.control_freq / cfg.frame_skip)

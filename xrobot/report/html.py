@@ -18,7 +18,7 @@ def svg_line_chart(series: Mapping[str, Sequence[float]], title: str, width: int
                    height: int = 220) -> str:
     """A small SVG line chart of one or more series against their index (epoch)."""
     series = {k: [float(v) for v in vals] for k, vals in series.items() if len(vals)}
-    pad = 38
+    pad = 52
     if not series:
         return f"<p>{html.escape(title)}: no data</p>"
     lo = min(min(v) for v in series.values())
