@@ -148,6 +148,10 @@ class MazeDomainEnv:
         self.env = gym.make(self.maze.env_id, continuing_task=False, disable_env_checker=True,
                             max_episode_steps=self.maze.horizon, **kwargs)
         self.u = self.env.unwrapped  # PointMazeEnv: we count steps ourselves (both dynamics)
+        try:  # gymnasium-robotics leaves its generated maze XML in the temp dir; only needed to build
+            os.remove(self.u.tmp_xml_file_path)
+        except OSError:
+            pass
         self.model, self.data = self.u.model, self.u.data
         if self.domain.dynamics == "velocity":
             self.model.dof_damping[:] = 0.0  # no damping: free-space motion is exactly v * dt

@@ -1,0 +1,199 @@
+"""``xrobot maze ...``: the maze experiments' commands; ``xrobot.cli`` calls :func:`add_maze_commands`.
+
+    xrobot maze collect  --setting OA --maze medium [--scale small | --episodes N] [--goals all]
+    xrobot maze transfer --setting OA --maze medium --method ours --target-goal 25 --seed 0
+    xrobot maze evaluate RUN_DIR [--domain D] [--goal K] [--episodes N]
+    xrobot maze expert   [--maze umaze,medium] [--domain point,point-noinertia] [--episodes 100]
+
+Like the rest of ``xrobot.cli``: a sub-command sets ``func``; ``func(args)`` returns the exit code
+and raises :class:`xrobot.errors.XRobotError` for bad input (the main CLI prints it).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["add_maze_commands", "main", "QUICK"]
+
+#: ``--quick``: a first run in about a minute on a laptop CPU.
+QUICK = {"scale": "tiny", "align_epochs": 3, "adapt_epochs": 3, "max_steps_per_epoch": 100,
+         "episodes": 10, "video": 2}
+
+
+def add_maze_commands(subparsers) -> argparse.ArgumentParser:
+    """Add the ``maze`` command (with sub-commands) to an argparse ``subparsers`` object."""
+    from maze.collect import SCALES
+    from maze.settings import DOMAINS, MAZES, available_settings
+    from maze.transfer import METHODS
+
+    settings, mazes = ", ".join(available_settings()), ", ".join(MAZES)
+    p = subparsers.add_parser("maze", help="the paper's D4RL maze experiments (Maze2D-O/OA, Maze-D)",
+                              description="Maze experiments on gymnasium-robotics PointMaze: collect "
+                                          "demos, transfer zero-shot between domains, evaluate.")
+    sub = p.add_subparsers(dest="maze_command", required=True, metavar="SUBCOMMAND")
+
+    c = sub.add_parser("collect", help="collect expert demos of a setting's domains (resumable)",
+                       description="Collect scripted-expert demos for both domains of a setting (or "
+                                   "the --domain given) into data/maze/<maze>_<domain>.hdf5. Rerun to resume.")
+    c.add_argument("--setting", default=None, help=f"one of {settings}: collect its two domains")
+    c.add_argument("--domain", default=None, help=f"collect this domain only: {', '.join(DOMAINS)}")
+    c.add_argument("--maze", default="umaze", help=f"one of {mazes} (default umaze)")
+    c.add_argument("--goals", default="all", help="goal ids: 'all', '0-5', '0,4' (default all)")
+    c.add_argument("--scale", default="small", help=f"{', '.join(SCALES)}: demos per goal when "
+                   "--episodes is not given (paper ~10k trajectories; small a tenth; tiny 5/goal)")
+    c.add_argument("--episodes", type=int, default=None, help="kept demos per goal")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--data-dir", default="data/maze")
+    c.add_argument("--out", default=None, help="output file (only with --domain)")
+    c.add_argument("--video", type=int, default=0, metavar="N", help="videos of the first N demos")
+    c.add_argument("--no-progress", action="store_true")
+    c.set_defaults(func=_cmd_collect)
+
+    t = sub.add_parser("transfer", help="align, adapt, evaluate zero-shot on the target domain",
+                       description="Zero-shot transfer of one goal between a setting's domains: collects "
+                                   "missing demos, aligns on the proxy goals of both domains, adapts on "
+                                   "the source's target-goal demos, evaluates on the target domain, "
+                                   "scores the alignment, writes a run directory with a report.")
+    t.add_argument("--setting", default="OA", help=f"one of {settings} (default OA)")
+    t.add_argument("--maze", default="umaze", help=f"one of {mazes} (default umaze)")
+    t.add_argument("--method", default="ours", help=f"one of {', '.join(METHODS)} (default ours)")
+    t.add_argument("--target-goal", default=None, help="goal id or cell 'i,j' (default: umaze 4, medium 25)")
+    t.add_argument("--lam", type=float, default=0.5, help="adversarial weight lambda (default 0.5)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--scale", default=None, help=f"{', '.join(SCALES)} (default small)")
+    t.add_argument("--demos", type=int, default=None, help="demos per goal per domain (overrides --scale)")
+    t.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default 50)")
+    t.add_argument("--source-episodes", type=int, default=None,
+                   help="reference episodes on the source domain (default as --episodes; 0 skips)")
+    t.add_argument("--video", type=int, default=None, metavar="N", help="videos of the first N episodes (default 4)")
+    t.add_argument("--no-video", action="store_true")
+    t.add_argument("--out", default=None, help="run directory (default runs/maze/<name>)")
+    t.add_argument("--data-dir", default="data/maze")
+    t.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    t.add_argument("--preset", default=None, help="AlignConfig preset (default: the setting's)")
+    t.add_argument("--align-epochs", type=int, default=None)
+    t.add_argument("--adapt-epochs", type=int, default=None)
+    t.add_argument("--max-steps-per-epoch", type=int, default=None)
+    t.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the goal id")
+    t.add_argument("--compare-no-adv", action="store_true",
+                   help="also align a lam=0 twin for the latent picture and its alignment score")
+    t.add_argument("--no-score", action="store_true", help="skip the alignment score")
+    t.add_argument("--no-picture", action="store_true", help="skip the latent-space picture")
+    t.add_argument("--embedding", default="tsne", help="tsne or pca (latent picture)")
+    t.add_argument("--quick", action="store_true",
+                   help="small defaults for a first run: " + ", ".join(f"{k}={v}" for k, v in QUICK.items()))
+    t.add_argument("--no-progress", action="store_true")
+    t.set_defaults(func=_cmd_transfer)
+
+    e = sub.add_parser("evaluate", help="re-evaluate a maze run directory's checkpoint")
+    e.add_argument("run_dir")
+    e.add_argument("--domain", default=None, help="domain to run on (default the run's target)")
+    e.add_argument("--goal", default=None, help="goal id or cell (default the run's target goal)")
+    e.add_argument("--episodes", type=int, default=50)
+    e.add_argument("--video", type=int, default=0, metavar="N")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--no-progress", action="store_true")
+    e.set_defaults(func=_cmd_evaluate)
+
+    x = sub.add_parser("expert", help="measure the scripted experts' success rate and speed")
+    x.add_argument("--maze", default="umaze,medium")
+    x.add_argument("--domain", default="point,point-noinertia")
+    x.add_argument("--episodes", type=int, default=100)
+    x.add_argument("--seed", type=int, default=0)
+    x.set_defaults(func=_cmd_expert)
+    return p
+
+
+def _cmd_collect(args) -> int:
+    from maze.collect import MazeCollectConfig, collect, collect_setting
+    from xrobot.errors import XRobotError
+
+    if (args.setting is None) == (args.domain is None):
+        raise XRobotError("give exactly one of --setting (both its domains) or --domain")
+    if args.out and not args.domain:
+        raise XRobotError("--out names one file: use it with --domain")
+    if args.domain:
+        results = [collect(MazeCollectConfig(maze=args.maze, domain=args.domain, goals=args.goals,
+                                             episodes=args.episodes, scale=args.scale, seed=args.seed,
+                                             out=args.out, data_dir=args.data_dir, video=args.video,
+                                             progress=not args.no_progress))]
+    else:
+        if args.goals != "all":
+            raise XRobotError("--goals works with --domain; --setting collects every goal")
+        results = collect_setting(args.setting, args.maze, episodes=args.episodes, scale=args.scale,
+                                  seed=args.seed, data_dir=args.data_dir, progress=not args.no_progress,
+                                  video=args.video)
+    for r in results:
+        print(r.summary())
+    return 130 if any(r.interrupted for r in results) else 0
+
+
+def _cmd_transfer(args) -> int:
+    from maze.transfer import MazeTransferConfig, run_maze_transfer, summary_text
+
+    base = dict(QUICK) if args.quick else {}
+    given = {"scale": args.scale, "demos": args.demos, "align_epochs": args.align_epochs,
+             "adapt_epochs": args.adapt_epochs, "max_steps_per_epoch": args.max_steps_per_epoch,
+             "episodes": args.episodes, "source_episodes": args.source_episodes,
+             "video": 0 if args.no_video else args.video}
+    base.update({k: v for k, v in given.items() if v is not None})
+    cfg = MazeTransferConfig(setting=args.setting, maze=args.maze, method=args.method,
+                             target_goal=args.target_goal, lam=args.lam, seed=args.seed, out=args.out,
+                             data_dir=args.data_dir, device=args.device, threads=args.threads,
+                             preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
+                             compare_no_adv=args.compare_no_adv, score=not args.no_score,
+                             picture=not args.no_picture, embedding=args.embedding,
+                             progress=not args.no_progress, **base)
+    metrics = run_maze_transfer(cfg)
+    print(summary_text(metrics))
+    print(f"run directory: {cfg.out}  (report: {cfg.out}/report.html)")
+    return 0
+
+
+def _cmd_evaluate(args) -> int:
+    from maze.transfer import evaluate_maze_run
+
+    res = evaluate_maze_run(args.run_dir, domain=args.domain, goal=args.goal, episodes=args.episodes,
+                            video=args.video, seed=args.seed, progress=not args.no_progress)
+    print(f"{res['maze']}/{res['domain']} goal {res['task_id']} {tuple(res['goal_cell'])}: success rate "
+          f"{res['success_rate']:.3f} over {res['num_episodes']} episodes in {res['seconds']:.1f} s")
+    return 0
+
+
+def _cmd_expert(args) -> int:
+    from maze.experts import measure_expert
+    from maze.settings import get_domain, get_maze
+
+    mazes = [get_maze(m.strip()).name for m in args.maze.split(",")]
+    domains = [get_domain(d.strip()).name for d in args.domain.split(",")]
+    print(f"{'maze':<8} {'domain':<16} {'episodes':>8} {'success':>8} {'mean steps':>10} {'max':>5} {'steps/s':>8}")
+    for m in mazes:
+        for d in domains:
+            r = measure_expert(m, d, args.episodes, args.seed)
+            print(f"{m:<8} {d:<16} {r['episodes']:>8} {r['success_rate']:>8.1%} {r['mean_steps']:>10.1f} "
+                  f"{r['max_steps']:>5} {r['steps_per_s']:>8.0f}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry (``python -m maze.cli ...``) until ``xrobot maze`` is hooked in."""
+    import os
+    import sys
+
+    from xrobot.errors import XRobotError
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    parser = argparse.ArgumentParser(prog="xrobot")
+    add_maze_commands(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except XRobotError as e:
+        print(f"xrobot maze {args.maze_command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,254 @@
+"""Resumable expert-demo collection for one (maze, domain) into the shared HDF5 layout.
+
+One file per maze and domain, ``<data_dir>/<maze>_<domain>.hdf5`` (default ``data/maze``), written
+by :class:`xrobot.data.hdf5.DemoWriter` in the robomimic layout of :mod:`xrobot.data.schema`:
+
+    data/demo_<i>/obs/pos [T, 2], obs/vel [T, 2]   the domain's own observation (e.g. x/y swapped)
+    data/demo_<i>/actions [T, 2]                    the domain's own action (e.g. negated)
+    data/demo_<i>/states  [T, 4]                    MuJoCo's (qpos, qvel) = world (x, y, vx, vy)
+    data/demo_<i>/rewards [T]                       the env's sparse reward (1 once within 0.45)
+    data/demo_<i> attrs  task_id = goal id (maze.envs), block_xy = goal-cell centre, seed, attempt
+    data attrs           robot = domain name, controller = dynamics[-negated], env_args (JSON with
+                         the maze, the domain definition and the env id), state layouts
+
+so ``xrobot.data.dataset.load_demo_arrays`` reads them like the robot files. Files are keyed by
+domain rather than by setting because a domain means the same in every setting (``point`` is the
+source of O and OA and the target of D): its demos are collected once per maze and shared.
+
+Episode ``attempt`` of goal ``k`` starts from seed ``SeedSequence([seed, crc32(domain), k,
+attempt])``: deterministic, resumable (a rerun continues at the next attempt of each goal), and
+different per domain, so the two domains of a setting get *unpaired* demonstrations (different
+start cells and noise), as the method assumes.
+
+Scales (trajectories per goal; the paper has ~10k over the proxy tasks, App. C.2):
+``paper`` 10000 / (goals - 1) per goal (umaze 1667, medium 400), ``small`` a tenth of that
+(167 / 40), ``tiny`` 5 per goal.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from maze.envs import MazeDomainEnv, cell_center, free_cells, num_tasks, parse_goals
+from maze.experts import run_expert_episode
+from maze.settings import VELOCITY_SCALE, get_domain, get_maze, get_setting
+from xrobot import __version__
+from xrobot.data import schema as S
+from xrobot.data.hdf5 import DemoFile, DemoWriter, Episode, TaskStats
+from xrobot.envs.layout import StateLayout
+from xrobot.errors import XRobotError, bad_choice
+
+__all__ = ["SCALES", "demos_per_goal", "MazeCollectConfig", "MazeCollectResult", "collect",
+           "collect_setting", "default_demo_path", "episode_seed", "domain_layout", "env_args",
+           "check_demo_file"]
+
+SCALES = ("paper", "small", "tiny")
+PAPER_TRAJECTORIES = 10_000
+
+
+def demos_per_goal(maze: str, scale: str) -> int:
+    """Demonstrations per goal at ``scale`` (see the module docstring)."""
+    proxies = num_tasks(maze) - 1
+    if scale == "paper":
+        return math.ceil(PAPER_TRAJECTORIES / proxies)
+    if scale == "small":
+        return math.ceil(PAPER_TRAJECTORIES / 10 / proxies)
+    if scale == "tiny":
+        return 5
+    raise bad_choice("scale", scale, SCALES)
+
+
+def default_demo_path(maze: str, domain: str, data_dir: str = "data/maze") -> Path:
+    return Path(data_dir) / f"{maze}_{domain}.hdf5"
+
+
+def episode_seed(seed: int, domain: str, task: int, attempt: int) -> int:
+    return int(np.random.SeedSequence([seed, zlib.crc32(domain.encode()), task, attempt]).generate_state(1)[0])
+
+
+def domain_layout(domain: str) -> StateLayout:
+    a = get_domain(domain).agent_def
+    return StateLayout(a.obs_keys, a.obs_sizes)
+
+
+def env_args(maze: str, domain: str) -> dict:
+    """What rebuilds the env (stored as the file's ``env_args`` and in checkpoints)."""
+    m, d = get_maze(maze), get_domain(domain)
+    return {"env_name": m.env_id, "type": "gymnasium-robotics",
+            "env_kwargs": {"continuing_task": False, "max_episode_steps": m.horizon},
+            "xrobot_maze": {"maze": m.name, "domain": d.to_dict(), "horizon": m.horizon,
+                            "velocity_scale": VELOCITY_SCALE if d.dynamics == "velocity" else None,
+                            "cells": [list(c) for c in free_cells(m.name)]}}
+
+
+def check_demo_file(path: Path, maze: str, domain: str) -> None:
+    """Raise if an existing file holds another maze's or domain's demos."""
+    if not Path(path).exists():
+        return
+    with DemoFile(path) as f:
+        info = f.env_args.get("xrobot_maze", {})
+        have = (info.get("maze"), f.robot)
+    if have != (maze, domain):
+        raise XRobotError(f"{str(path)!r} holds maze {have[0]!r} / domain {have[1]!r} demos, not "
+                          f"{maze!r} / {domain!r}; choose another --out")
+
+
+@dataclass
+class MazeCollectConfig:
+    """Options of ``xrobot maze collect`` for one domain."""
+
+    maze: str = "umaze"
+    domain: str = "point"
+    goals: list[int] | str | None = "all"
+    """Goal ids to collect (``"all"``, ``"0-5"``, ``"0,4"``)."""
+    episodes: int | None = None
+    """Kept demos per goal; None: from ``scale``."""
+    scale: str = "small"
+    seed: int = 0
+    out: str | None = None
+    data_dir: str = "data/maze"
+    video: int = 0
+    """Write videos of the first N kept demos (beside the file, ``<stem>_videos/``)."""
+    video_size: int = 192
+    progress: bool = True
+
+    def validate(self) -> "MazeCollectConfig":
+        get_maze(self.maze)
+        get_domain(self.domain)
+        self.goals = parse_goals(self.maze, self.goals)
+        if self.episodes is None:
+            self.episodes = demos_per_goal(self.maze, self.scale)
+        elif self.scale not in SCALES:
+            raise bad_choice("scale", self.scale, SCALES)
+        if not isinstance(self.episodes, int) or self.episodes < 0:
+            raise XRobotError(f"--episodes must be a non-negative integer, got {self.episodes!r}")
+        if self.video < 0:
+            raise XRobotError(f"--video must be >= 0, got {self.video}")
+        if self.out is None:
+            self.out = str(default_demo_path(self.maze, self.domain, self.data_dir))
+        return self
+
+
+@dataclass
+class MazeCollectResult:
+    path: Path
+    maze: str
+    domain: str
+    kept: dict[int, int]
+    stats: dict[int, TaskStats]
+    steps: int = 0
+    seconds: float = 0.0
+    interrupted: bool = False
+    videos: list[Path] = field(default_factory=list)
+
+    def summary(self) -> str:
+        cells = free_cells(self.maze)
+        lines = [f"{self.maze}/{self.domain}",
+                 f"{'goal':>4} {'cell':>7} {'kept':>6} {'attempts':>8} {'expert success':>14}"]
+        for k in sorted(self.kept):
+            st = self.stats.get(k, TaskStats())
+            rate = (st.attempts - st.failures) / st.attempts if st.attempts else float("nan")
+            lines.append(f"{k:>4} {str(cells[k]):>7} {self.kept[k]:>6} {st.attempts:>8} {rate:>14.1%}")
+        sps = self.steps / self.seconds if self.seconds > 0 else 0.0
+        lines.append(f"{self.path}: {sum(self.kept.values())} demos of these goals; this run "
+                     f"{self.steps} steps in {self.seconds:.1f} s ({sps:.0f} steps/s)")
+        if self.interrupted:
+            lines.append("interrupted: every complete demo is kept; rerun the same command to resume")
+        return "\n".join(lines)
+
+
+def _header(cfg: MazeCollectConfig) -> dict:
+    layout = domain_layout(cfg.domain).to_json()
+    return {S.FILE_ROBOT: cfg.domain, S.FILE_CONTROLLER: get_domain(cfg.domain).controller,
+            S.FILE_SEED: cfg.seed, S.ENV_ARGS: json.dumps(env_args(cfg.maze, cfg.domain)),
+            S.FILE_STATE_LAYOUT: layout, S.FILE_OBJECT_LAYOUT: layout, S.FILE_VERSION: __version__}
+
+
+def collect(cfg: MazeCollectConfig) -> MazeCollectResult:
+    """Collect until every goal of ``cfg.goals`` has ``cfg.episodes`` kept demos (resumes a file)."""
+    from tqdm import tqdm
+
+    cfg.validate()
+    out = Path(cfg.out)
+    check_demo_file(out, cfg.maze, cfg.domain)
+    writer = DemoWriter(out, _header(cfg))
+    env = MazeDomainEnv(cfg.maze, cfg.domain, render=cfg.video > 0, image_size=cfg.video_size)
+    counts = writer.count_by_task()
+    kept = {k: counts.get(k, 0) for k in cfg.goals}
+    need = {k: max(0, cfg.episodes - kept[k]) for k in cfg.goals}
+    result = MazeCollectResult(out, cfg.maze, cfg.domain, kept, writer.stats)
+    video_dir = out.with_name(out.stem + "_videos")
+    videos_done = len(list(video_dir.glob("demo_*.mp4"))) if video_dir.exists() else 0
+    bar = tqdm(total=sum(need.values()), desc=f"collect {cfg.maze}/{cfg.domain}", unit="demo",
+               disable=not cfg.progress, file=sys.stderr)
+    t0 = time.time()
+    try:
+        for k in cfg.goals:
+            attempt = writer.stats.get(k, TaskStats()).last_attempt + 1
+            limit = attempt + 2 * need[k] + 20  # a goal whose expert keeps failing must not spin
+            while need[k] > 0 and attempt < limit:
+                render = videos_done < cfg.video
+                ep = run_expert_episode(env, k, episode_seed(cfg.seed, cfg.domain, k, attempt),
+                                        render=render)
+                result.steps += ep.length
+                rewards = np.zeros(ep.length, np.float32)
+                rewards[-1] = float(ep.success)
+                record = Episode(task_id=k, seed=cfg.seed, attempt=attempt, actions=ep.actions,
+                                 states=ep.native, rewards=rewards, obs=env.obs_dict(ep.obs),
+                                 success=ep.success, unstable=False,
+                                 model_file=f"gymnasium-robotics:{env.maze.env_id}",
+                                 block_xy=tuple(cell_center(cfg.maze, env.cells[k])))
+                writer.record_attempt(record)
+                attempt += 1
+                if not ep.success:
+                    continue
+                name = writer.add(record)
+                need[k] -= 1
+                kept[k] += 1
+                bar.update(1)
+                if render and ep.frames:
+                    from xrobot.video import caption, write_mp4
+
+                    frames = [caption(f, f"{cfg.maze}/{cfg.domain} goal {k} {name}") for f in ep.frames[::2]]
+                    result.videos.append(write_mp4(video_dir / f"{name}.mp4", frames, fps=50))
+                    videos_done += 1
+    except KeyboardInterrupt:
+        result.interrupted = True
+    finally:
+        bar.close()
+        env.close()
+        writer.close()
+        result.seconds = time.time() - t0
+    short = {k: n for k, n in need.items() if n > 0}
+    if short and not result.interrupted:
+        print(f"warning: goals {short} are missing demos: the expert failed too often", file=sys.stderr)
+    return result
+
+
+def collect_setting(setting: str, maze: str, episodes: int | None = None, scale: str = "small",
+                    seed: int = 0, data_dir: str = "data/maze", target_goal: int | None = None,
+                    domains: list[str] | None = None, progress: bool = True,
+                    video: int = 0) -> list[MazeCollectResult]:
+    """Collect both domains of ``setting``: the source on every goal, the target on every goal
+    but ``target_goal`` (all goals when None, so one file serves every choice of target)."""
+    s = get_setting(setting)
+    get_maze(maze)
+    results = []
+    for role, d in (("source", s.source), ("target", s.target)):
+        if domains is not None and d not in domains:
+            continue
+        goals = [k for k in range(num_tasks(maze)) if role == "source" or k != target_goal]
+        res = collect(MazeCollectConfig(maze=maze, domain=d, goals=goals, episodes=episodes, scale=scale,
+                                        seed=seed, data_dir=data_dir, progress=progress, video=video))
+        results.append(res)
+        if res.interrupted:
+            break
+    return results

@@ -1,0 +1,99 @@
+"""maze.transfer and maze.cli: a tiny end-to-end transfer writes a complete run directory."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from maze.cli import main as maze_main
+from maze.transfer import MazeTransferConfig, evaluate_maze_run, run_maze_transfer
+from xrobot.errors import XRobotError
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("maze")
+    cfg = MazeTransferConfig(setting="OA", maze="umaze", method="ours-s", target_goal="3,1", demos=2,
+                             seed=1, episodes=2, source_episodes=1, video=1, out=str(root / "run"),
+                             data_dir=str(root / "data"), device="cpu", align_epochs=1, adapt_epochs=1,
+                             max_steps_per_epoch=2, compare_no_adv=True, score_steps=20, embedding="pca",
+                             threads=1, progress=False)
+    return cfg, run_maze_transfer(cfg)
+
+
+def test_run_directory_is_complete(tiny_run):
+    from xrobot.align import load_checkpoint
+
+    cfg, metrics = tiny_run
+    run = cfg.out
+    import pathlib
+
+    run = pathlib.Path(run)
+    for name in ("config.json", "status.json", "checkpoint.pt", "metrics.json", "report.html", "latent.svg"):
+        assert (run / name).is_file(), name
+    assert json.loads((run / "status.json").read_text())["state"] == "complete"
+    assert cfg.target_goal == 4 and cfg.proxy_goals == [0, 1, 2, 3, 5, 6]
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["evaluation"]["num_episodes"] == 2 and 0.0 <= m["success_rate"] <= 1.0
+    assert set(m["phases"]) >= {"data", "align", "adapt", "evaluate", "align_no_adv", "alignment_score",
+                                "latent_picture"}
+    assert m["phases"]["data"]["samples"]["tgt_proxy"] > 0
+    for key in ("alignment", "alignment_no_adv"):
+        assert np.isfinite(m[key]["alignment_mse"]) and m[key]["test_states"] > 0
+    videos = list((run / "videos").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
+    html = (run / "report.html").read_text()
+    assert "Latent space" in html and 'src="latent.svg"' in html and "videos/" in html
+    assert "alignment score" in html and "<line" in (run / "latent.svg").read_text()
+    # the checkpoint is self-contained and acts in both domains
+    policy = load_checkpoint(run / "checkpoint.pt")
+    assert policy.meta["domains"] == {"point": 0, "point-swap-neg": 1} and policy.meta["target_goal"] == 4
+    a = policy.act(np.zeros((3, 4), np.float32), domain=1, task=4)
+    assert a.shape == (3, 2) and np.abs(a).max() <= 1
+    # and re-evaluates from the run directory alone, on either domain
+    res = evaluate_maze_run(run, domain="point", episodes=1, progress=False)
+    assert res["domain"] == "point" and res["num_episodes"] == 1
+    assert (run / "evaluations" / "point_goal4_seed0.json").is_file()
+
+
+def test_target_domain_never_sees_target_goal(tiny_run):
+    from xrobot.data.hdf5 import DemoFile
+
+    cfg, _ = tiny_run
+    with DemoFile(f"{cfg.data_dir}/umaze_point-swap-neg.hdf5") as f:
+        assert 4 not in f.count_by_task()
+    with DemoFile(f"{cfg.data_dir}/umaze_point.hdf5") as f:
+        assert f.count_by_task()[4] == 2
+
+
+def test_bad_input_names_value_and_choices(capsys, tmp_path):
+    with pytest.raises(XRobotError, match=r"unknown method 'gama'; valid choices: ours, ours-s"):
+        MazeTransferConfig(method="gama").validate()
+    with pytest.raises(XRobotError, match=r"unknown setting 'Q'"):
+        MazeTransferConfig(setting="Q").validate()
+    with pytest.raises(XRobotError, match=r"free cell of maze 'medium' \(3, 1\)"):
+        MazeTransferConfig(maze="medium", target_goal="3,1").validate()
+    assert maze_main(["maze", "transfer", "--setting", "MR", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "MR" in err and "not available yet" in err and "O, OA, D" in err
+    assert maze_main(["maze", "collect", "--maze", "large", "--domain", "point"]) == 2
+    assert "unknown maze 'large'; valid choices: umaze, medium" in capsys.readouterr().err
+    assert maze_main(["maze", "evaluate", str(tmp_path / "nothing")]) == 2
+    assert "has no checkpoint.pt" in capsys.readouterr().err
+
+
+def test_tsne_separates_clusters():
+    from maze.analysis import svg_scatter, tsne
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.normal(0, 1, (30, 8)), rng.normal(8, 1, (30, 8))])
+    y = tsne(x, iters=400)
+    d = np.linalg.norm(y[:, None] - y[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    assert (d.argmin(1) // 30 == np.arange(60) // 30).all()  # nearest neighbours stay in their cluster
+    assert d[:30, 30:].min() > np.median(d[:30, :30][np.isfinite(d[:30, :30])]) / 4
+    svg = svg_scatter([{"title": "t", "groups": [("a", "#f00", y[:30]), ("b", "#00f", y[30:])],
+                        "pairs": [(0, 30)]}])
+    assert svg.count("<circle") == 60 and svg.count("<line") == 1
