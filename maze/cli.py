@@ -75,6 +75,9 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     t.add_argument("--align-epochs", type=int, default=None)
     t.add_argument("--adapt-epochs", type=int, default=None)
     t.add_argument("--max-steps-per-epoch", type=int, default=None)
+    t.add_argument("--lr", type=float, default=None, help="learning rate (default: the preset's)")
+    t.add_argument("--batch-size", type=int, default=None, help="batch size (default: the preset's)")
+    t.add_argument("--width", type=int, default=None, help="hidden width = latent size (default: the preset's)")
     t.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the goal id")
     t.add_argument("--compare-no-adv", action="store_true",
                    help="also align a lam=0 twin for the latent picture and its alignment score")
@@ -136,6 +139,7 @@ def _cmd_transfer(args) -> int:
     given = {"scale": args.scale, "demos": args.demos, "align_epochs": args.align_epochs,
              "adapt_epochs": args.adapt_epochs, "max_steps_per_epoch": args.max_steps_per_epoch,
              "episodes": args.episodes, "source_episodes": args.source_episodes,
+             "lr": args.lr, "batch_size": args.batch_size, "width": args.width,
              "video": 0 if args.no_video else args.video}
     base.update({k: v for k, v in given.items() if v is not None})
     cfg = MazeTransferConfig(setting=args.setting, maze=args.maze, method=args.method,

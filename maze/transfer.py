@@ -88,6 +88,12 @@ class MazeTransferConfig:
     align_epochs: int | None = None
     adapt_epochs: int | None = None
     max_steps_per_epoch: int | None = None
+    lr: float | None = None
+    """Override the preset's learning rate (all optimisers)."""
+    batch_size: int | None = None
+    """Override the preset's batch size."""
+    width: int | None = None
+    """Override the preset's hidden width and latent size (e.g. 256 for Maze-D on a CPU)."""
     task_conditioned_disc: bool = True
     score: bool = True
     """Compute the alignment score (settings with a known correspondence)."""
@@ -148,6 +154,12 @@ class MazeTransferConfig:
             overrides["align_epochs"] = self.align_epochs
         if self.adapt_epochs is not None:
             overrides["adapt_epochs"] = self.adapt_epochs
+        if self.lr is not None:
+            overrides["lr"] = self.lr
+        if self.batch_size is not None:
+            overrides["batch_size"] = self.batch_size
+        if self.width is not None:
+            overrides["hidden"] = overrides["latent_dim"] = self.width
         return AlignConfig.preset(self.preset or get_setting(self.setting).preset, **overrides).validate()
 
 

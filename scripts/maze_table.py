@@ -1,0 +1,239 @@
+#!/usr/bin/env python
+"""Reproduce the paper's Table 2 (zero-shot success rates) and Table 1 (alignment scores) on the
+maze settings, at a stated scale, as markdown. Resumable: every (setting, maze, method, goal,
+seed) is one run directory under ``--runs-dir``; complete runs are reused, others (re)run.
+
+    python scripts/maze_table.py --scale small --goals 1 --seeds 0 --max-runs 4   # a slice
+    python scripts/maze_table.py --report-only                                      # tables only
+
+``--max-runs`` / ``--time-budget`` stop after that many new runs / seconds, so a long table is
+built by rerunning the same command; the tables are rewritten after every run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from maze.envs import DEFAULT_TARGET_GOALS  # noqa: E402
+from maze.settings import get_setting  # noqa: E402
+
+# Paper Table 2 (success rates; nine seeds x three goals) and Table 1 (alignment MSE), for reference.
+PAPER_T2 = {  # (setting, maze): {method: (mean, std)}
+    ("O", "umaze"): {"ours": (0.76, 0.33), "ours-s": (0.42, 0.41), "gama": (0.63, 0.35)},
+    ("O", "medium"): {"ours": (0.97, 0.07), "ours-s": (0.54, 0.40), "gama": (0.77, 0.24)},
+    ("OA", "umaze"): {"ours": (0.40, 0.34), "ours-s": (0.36, 0.36), "gama": (0.77, 0.21)},
+    ("OA", "medium"): {"ours": (0.61, 0.32), "ours-s": (0.72, 0.29), "gama": (0.61, 0.42)},
+    ("D", "umaze"): {"ours": (0.26, 0.26), "ours-s": (0.50, 0.41), "gama": (0.03, 0.05)},
+    ("D", "medium"): {"ours": (0.36, 0.29), "ours-s": (0.72, 0.27), "gama": (0.01, 0.03)},
+}
+PAPER_T1 = {
+    ("O", "umaze"): {"ours": (0.11, 0.06), "ours-s": (1.98, 0.54), "gama": (0.09, 0.04)},
+    ("O", "medium"): {"ours": (0.21, 0.26), "ours-s": (4.49, 2.49), "gama": (0.08, 0.02)},
+    ("OA", "umaze"): {"ours": (4.50, 1.75), "ours-s": (1.72, 0.73), "gama": (0.11, 0.03)},
+    ("OA", "medium"): {"ours": (2.26, 1.89), "ours-s": (2.88, 0.57), "gama": (0.10, 0.05)},
+}
+METHODS = ("ours", "ours-s")
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--settings", default="O,OA,D")
+    p.add_argument("--mazes", default="umaze,medium")
+    p.add_argument("--methods", default="ours,ours-s")
+    p.add_argument("--goals", type=int, default=1, help="how many of the 3 fixed target goals per maze")
+    p.add_argument("--seeds", default="0", help="comma-separated training seeds")
+    p.add_argument("--scale", default="small", help="data scale (maze.collect.SCALES)")
+    p.add_argument("--demos", type=int, default=None, help="demos per goal per domain (overrides --scale)")
+    p.add_argument("--align-epochs", type=int, default=30)
+    p.add_argument("--max-steps-per-epoch", type=int, default=100)
+    p.add_argument("--adapt-epochs", type=int, default=20)
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--preset-d", default=None, help="preset for setting D (default: the setting's, maze-d)")
+    p.add_argument("--d-width", type=int, default=256,
+                   help="Maze-D hidden width/latent size (maze-d preset: 512; 256 keeps a CPU run under ~4 min)")
+    p.add_argument("--d-batch", type=int, default=256, help="Maze-D batch size (maze-d preset: 512)")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--video", type=int, default=2)
+    p.add_argument("--compare-no-adv", action="store_true", help="lam=0 twin in O/OA runs (latent picture)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--runs-dir", default="runs/maze/table")
+    p.add_argument("--data-dir", default="data/maze")
+    p.add_argument("--out", default="runs/maze/table/maze_tables.md")
+    p.add_argument("--max-runs", type=int, default=None, help="stop after this many new runs")
+    p.add_argument("--time-budget", type=float, default=None, help="no new run after this many seconds")
+    p.add_argument("--report-only", action="store_true")
+    return p.parse_args(argv)
+
+
+def plan(args) -> list[dict]:
+    runs = []
+    for key in args.settings.split(","):
+        s = get_setting(key.strip())
+        for maze in args.mazes.split(","):
+            for method in args.methods.split(","):
+                for goal in DEFAULT_TARGET_GOALS[maze][: args.goals]:
+                    for seed in (int(x) for x in args.seeds.split(",")):
+                        runs.append({"setting": s.key, "maze": maze, "method": method, "goal": goal,
+                                     "seed": seed, "dir": Path(args.runs_dir) /
+                                     f"{s.key}_{maze}_{method}_goal{goal}_seed{seed}"})
+    return runs
+
+
+def run_one(args, r: dict) -> None:
+    from maze.transfer import MazeTransferConfig, run_maze_transfer
+
+    s = get_setting(r["setting"])
+    cfg = MazeTransferConfig(setting=r["setting"], maze=r["maze"], method=r["method"], target_goal=r["goal"],
+                             seed=r["seed"], scale=args.scale, demos=args.demos, episodes=args.episodes,
+                             video=args.video, out=str(r["dir"]), data_dir=args.data_dir, device=args.device,
+                             preset=args.preset_d if s.key == "D" else None, align_epochs=args.align_epochs,
+                             adapt_epochs=args.adapt_epochs, max_steps_per_epoch=args.max_steps_per_epoch,
+                             lr=args.lr, width=args.d_width if s.key == "D" else None,
+                             batch_size=args.d_batch if s.key == "D" else None, compare_no_adv=args.compare_no_adv and s.correspondence,
+                             threads=args.threads, progress=False)
+    run_maze_transfer(cfg)
+
+
+def load(r: dict) -> dict | None:
+    status, metrics = r["dir"] / "status.json", r["dir"] / "metrics.json"
+    if not status.exists() or json.loads(status.read_text()).get("state") != "complete":
+        return None
+    return json.loads(metrics.read_text())
+
+
+def _fmt(values: list[float], digits: int = 2) -> str:
+    import numpy as np
+
+    if not values:
+        return "—"
+    return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f} (n={len(values)})"
+
+
+def _paper(d: dict, method: str) -> str:
+    return f"{d[method][0]:.2f} ± {d[method][1]:.2f}" if method in d else "—"
+
+
+def tables(args, runs: list[dict], argv: list[str]) -> str:
+    import numpy as np
+
+    done = {id(r): load(r) for r in runs}
+    cells: dict = {}
+    wall = 0.0
+    for r in runs:
+        m = done[id(r)]
+        if m is None:
+            continue
+        c = cells.setdefault((r["setting"], r["maze"], r["method"]), {"success": [], "source": [], "mse": [],
+                                                                       "mse0": []})
+        c["success"].append(m["success_rate"])
+        if "source_success_rate" in m:
+            c["source"].append(m["source_success_rate"])
+        if "alignment" in m:
+            c["mse"].append(m["alignment"]["alignment_mse"])
+        if "alignment_no_adv" in m:
+            c["mse0"].append(m["alignment_no_adv"]["alignment_mse"])
+        wall += sum(p.get("seconds", 0.0) for p in m["phases"].values())
+    n_done = sum(v is not None for v in done.values())
+    methods = args.methods.split(",")
+    a = ["# Maze experiments: paper Tables 2 and 1 at a reduced scale", "",
+         f"Command: `python scripts/maze_table.py {' '.join(shlex.quote(x) for x in argv)}`  ",
+         f"Runs complete: {n_done}/{len(runs)}; summed run wall time {wall / 60:.1f} min "
+         f"(this machine: CPU, torch threads {args.threads}).", "",
+         "Scale: demos per goal per domain "
+         f"{args.demos or args.scale + ' (maze.collect: umaze 167, medium 40)'}; alignment "
+         f"{args.align_epochs} epochs x at most {args.max_steps_per_epoch} steps, adaptation {args.adapt_epochs} "
+         f"epochs, lr {args.lr:g}, batch 256, width 256 (Maze2D: the paper preset; Maze-D: preset "
+         f"{args.preset_d or 'maze-d'} (Mish, tanh components) at width {args.d_width}, batch {args.d_batch} "
+         f"instead of 512/512); "
+         f"{args.goals} target goal(s) per maze ({', '.join(f'{k} {list(DEFAULT_TARGET_GOALS[k][:args.goals])}' for k in args.mazes.split(','))}), "
+         f"seeds {args.seeds}, {args.episodes} zero-shot episodes each. Paper: ~10k trajectories, 20-40 epochs, "
+         "nine seeds x three goals.", "",
+         "## Table 2: zero-shot success rate on the target domain", "",
+         "| Task | " + " | ".join(f"{m} (here)" for m in methods) + " | " +
+         " | ".join(f"{m} (paper)" for m in methods) + " | GAMA (paper) | best zero-shot (paper) | here >= best? |",
+         "|" + "---|" * (2 * len(methods) + 4)]
+    for key in args.settings.split(","):
+        s = get_setting(key.strip())
+        for maze in args.mazes.split(","):
+            ref = PAPER_T2.get((s.key, maze), {})
+            here = [cells.get((s.key, maze, m), {}).get("success", []) for m in methods]
+            best = max((v[0] for v in ref.values()), default=float("nan"))
+            ours_best = max((np.mean(h) for h in here if h), default=None)
+            verdict = "—" if ours_best is None else ("yes" if ours_best >= best - 1e-9 else "no")
+            a.append(f"| {s.title} ({maze}) | " + " | ".join(_fmt(h) for h in here) + " | " +
+                     " | ".join(_paper(ref, m) for m in methods) + f" | {_paper(ref, 'gama')} | {best:.2f} | {verdict} |")
+    a += ["", "Source-domain success of the same adapted policies (reference, not in the paper):", "",
+          "| Task | " + " | ".join(methods) + " |", "|" + "---|" * (len(methods) + 1)]
+    for key in args.settings.split(","):
+        s = get_setting(key.strip())
+        for maze in args.mazes.split(","):
+            a.append(f"| {s.title} ({maze}) | " + " | ".join(
+                _fmt(cells.get((s.key, maze, m), {}).get("source", [])) for m in methods) + " |")
+    a += ["", "## Table 1: alignment score (MSE of source states predicted from corresponding target states)", "",
+          "Raw state units (m, m/s); lower is better. `lam=0` is the same run's twin aligned without the "
+          "adversarial term (only with `--compare-no-adv`).", "",
+          "| Task | " + " | ".join(f"{m} (here)" for m in methods) + " | " +
+          " | ".join(f"{m} lam=0 (here)" for m in methods) + " | " +
+          " | ".join(f"{m} (paper)" for m in methods) + " | GAMA (paper) |",
+          "|" + "---|" * (3 * len(methods) + 2)]
+    for key in args.settings.split(","):
+        s = get_setting(key.strip())
+        if not s.correspondence:
+            continue
+        for maze in args.mazes.split(","):
+            ref = PAPER_T1.get((s.key, maze), {})
+            c = [cells.get((s.key, maze, m), {}) for m in methods]
+            a.append(f"| {s.title} ({maze}) | " + " | ".join(_fmt(x.get("mse", [])) for x in c) + " | " +
+                     " | ".join(_fmt(x.get("mse0", [])) for x in c) + " | " +
+                     " | ".join(_paper(ref, m) for m in methods) + f" | {_paper(ref, 'gama')} |")
+    a += ["", "Runs: " + ", ".join(f"`{r['dir']}`" for r in runs if done[id(r)] is not None), ""]
+    return "\n".join(a)
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    args = parse_args(argv)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    runs = plan(args)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    t0, new = time.time(), 0
+    if not args.report_only:
+        for r in runs:
+            if load(r) is not None:
+                continue
+            if args.max_runs is not None and new >= args.max_runs:
+                break
+            if args.time_budget is not None and time.time() - t0 > args.time_budget:
+                break
+            t = time.time()
+            print(f"run {r['dir'].name} ...", file=sys.stderr, flush=True)
+            try:
+                run_one(args, r)
+            except KeyboardInterrupt:
+                print("interrupted; rerun to resume", file=sys.stderr)
+                break
+            new += 1
+            m = load(r)
+            print(f"  success {m['success_rate']:.2f} (source {m.get('source_success_rate', float('nan')):.2f})"
+                  f" in {time.time() - t:.0f} s", file=sys.stderr, flush=True)
+            out.write_text(tables(args, runs, argv))
+    out.write_text(tables(args, runs, argv))
+    print(out.read_text())
+    missing = sum(load(r) is None for r in runs)
+    if missing:
+        print(f"{missing} runs still missing; rerun the same command to continue", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
