@@ -79,6 +79,7 @@ def _add_transfer(sub) -> None:
     p.add_argument("--adapt-epochs", type=int, default=None)
     p.add_argument("--max-steps-per-epoch", type=int, default=None)
     p.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the task id")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--quick", action="store_true",
                    help="small defaults for a first run: " + ", ".join(f"{k}={v}" for k, v in QUICK.items()))
     p.add_argument("--no-progress", action="store_true")
@@ -97,6 +98,7 @@ def _cmd_transfer(args) -> int:
                          lam=args.lam, seed=args.seed, out=args.out, device=args.device,
                          controller=args.controller, data_dir=args.data_dir, workers=args.workers,
                          preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
+                         threads=args.threads,
                          progress=not args.no_progress, **base)
     metrics = run_transfer(cfg)
     print(summary_text(metrics))
@@ -138,6 +140,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_collect(sub)
     _add_transfer(sub)
     _add_evaluate(sub)
+    # the only place xrobot imports maze (DESIGN.md's dependency rule)
+    from maze.cli import add_maze_commands
+
+    add_maze_commands(sub)
     return parser
 
 

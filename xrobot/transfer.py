@@ -75,6 +75,9 @@ class TransferConfig:
     """Cap on gradient steps per epoch (quick runs)."""
     task_conditioned_disc: bool = True
     """Condition the discriminator on the task id (paper B.3)."""
+    threads: int = 1
+    """torch CPU threads. 1 by default: with 2 cores shared with the simulator, more threads
+    measured slower here (549 vs ~5000 samples/s with 2 threads under load)."""
     progress: bool = True
     """Show progress bars."""
 
@@ -87,7 +90,7 @@ class TransferConfig:
             raise bad_choice("method", self.method, METHODS)
         check_task(self.target_task)
         check_controller(self.controller)
-        for name in ("demos", "episodes", "workers"):
+        for name in ("demos", "episodes", "workers", "threads"):
             if getattr(self, name) < 1:
                 raise XRobotError(f"--{name} must be >= 1, got {getattr(self, name)}")
         if self.lam < 0:
@@ -214,6 +217,7 @@ def run_transfer(cfg: TransferConfig) -> dict:
 
     cfg.validate()
     acfg = cfg.align_config()
+    torch.set_num_threads(cfg.threads)
     run = RunDir(cfg.out).create()
     run.config.write_text(json.dumps({"transfer": asdict(cfg), "align": acfg.to_dict(),
                                       "xrobot_version": __version__}, indent=2))
