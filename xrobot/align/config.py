@@ -13,7 +13,7 @@ __all__ = ["AlignConfig", "ARCHITECTURE_FIELDS", "METHODS", "ACTIVATIONS", "ALIG
 
 METHODS = ("ours", "ours-s")
 ACTIVATIONS = ("relu", "mish")
-ALIGN_LOSSES = ("adversarial",)  # "mmd" is the planned second entry
+ALIGN_LOSSES = ("adversarial", "mmd")
 ADV_FORMS = ("confusion", "minimax")
 DEVICES = ("auto", "cpu", "cuda")
 PRESETS = ("paper", "maze-d", "maze-mr")
@@ -36,7 +36,8 @@ class AlignConfig:
     (normalised) state of its domain, so domain-specific detail need not pass through ``z``."""
 
     lam: float = 0.5
-    """Weight lambda of the adversarial term in eq. (2); 0 turns alignment into plain multi-domain BC."""
+    """Weight lambda of the alignment term in eq. (2) (the adversarial term, or MMD^2 with
+    ``align_loss="mmd"``); 0 turns alignment into plain multi-domain BC."""
 
     hidden: int = 256
     """Units in every hidden layer of encoder, policy and decoder."""
@@ -80,14 +81,17 @@ class AlignConfig:
     is enough to separate unaligned latents (accuracy ~1 at lam=0) without overpowering the encoder."""
 
     task_conditioned_disc: bool = True
-    """Feed the task id (one-hot) to the discriminator, aligning per task (paper B.3)."""
+    """Align per task (paper B.3): feed the task id (one-hot) to the discriminator, and with
+    ``align_loss="mmd"`` compute the MMD per task present in the batch and average."""
 
     use_bc: bool = True
     """Train with the BC term; ``False`` is the adversarial-only ablation (paper Table 4)."""
 
     align_loss: str = "adversarial"
-    """The distribution-matching term. Only ``"adversarial"`` exists; the field is kept so that
-    other terms (e.g. ``"mmd"``) can be added without changing the checkpoint format."""
+    """The distribution-matching term: ``"adversarial"`` (eq. 2, the paper) or ``"mmd"`` (squared
+    MMD between the domains' latents, multi-scale Gaussian kernel; see :mod:`xrobot.align.losses`).
+    With ``"mmd"`` the discriminator is still trained on detached latents, so ``disc_accuracy``
+    stays a diagnostic of alignment, but it gives the encoder no gradient."""
 
     adv_form: str = "confusion"
     """How the encoder fools the discriminator. ``"confusion"``: cross-entropy of q(.|z) to the

@@ -23,7 +23,7 @@ from torch import nn
 from xrobot.align.config import AlignConfig
 from xrobot.align.data import DomainData
 from xrobot.align.losses import (adversarial_loss, bc_loss, discriminator_accuracy,
-                                 discriminator_loss)
+                                 discriminator_loss, latent_mmd)
 from xrobot.align.models import LatentPolicyModel
 from xrobot.align.runtime import resolve_device, seed_everything
 from xrobot.align.sampling import IndexStream, steps_per_epoch
@@ -34,7 +34,7 @@ __all__ = ["align", "adapt", "frozen", "Progress", "History"]
 Progress = Callable[[dict], None]
 History = dict[str, list[float]]
 
-ALIGN_METRICS = ("bc_loss", "adv_loss", "disc_loss", "disc_accuracy")
+ALIGN_METRICS = ("bc_loss", "adv_loss", "disc_loss", "disc_accuracy", "mmd_loss")
 
 
 @contextlib.contextmanager
@@ -106,13 +106,18 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     One step, in order:
       1. encode each domain's batch: ``z = phi(s, d)``;
       2. discriminator step: cross-entropy of ``q(d | z.detach(), k)`` on the true domains;
-      3. model step on encoder + policy + decoder: ``L_BC + lam * L_adv``, where ``L_adv`` is the
-         encoder's adversarial term (``cfg.adv_form``, see :mod:`xrobot.align.losses`) through the
-         *updated* discriminator, whose weights are frozen for this step.
+      3. model step on encoder + policy + decoder: ``L_BC + lam * L_align``. With
+         ``align_loss="adversarial"``, ``L_align`` is the encoder's adversarial term
+         (``cfg.adv_form``, see :mod:`xrobot.align.losses`) through the *updated* discriminator,
+         whose weights are frozen for this step; with ``"mmd"`` it is the squared MMD between the
+         domains' latents (per task with ``task_conditioned_disc``), and the discriminator, still
+         trained in 2., only measures.
 
-    Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy`` (means over the epoch's steps;
-    accuracy is on each step's batch before the discriminator's update), ``steps, samples, wall_s,
-    samples_per_s`` (samples = state-action pairs through the model, all domains together).
+    Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy, mmd_loss`` (means over the
+    epoch's steps; accuracy is on each step's batch before the discriminator's update; the term
+    not trained on is measured all the same, so runs of either kind report both), ``steps,
+    samples, wall_s, samples_per_s`` (samples = state-action pairs through the model, all domains
+    together).
     """
     cfg = (cfg or model.cfg).validate()
     cfg.check_architecture(model.cfg)
@@ -165,19 +170,22 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
             az = model.policy(z, tasks).split(per_domain)
             bc = torch.stack([bc_loss(model.decode(a, t.domain, s), t.actions[i])
                               for a, s, (t, i) in zip(az, states, batch)]).mean()
-            with frozen(model.discriminator):
-                if cfg.lam > 0:
-                    adv = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
-                else:  # still measured, so lam=0 runs report how separable their latents are
-                    with torch.no_grad():
-                        adv = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
-                loss = (bc if cfg.use_bc else 0.0) + cfg.lam * adv
+            # The term not trained on is still measured (without a graph), so lam=0 runs report
+            # how separable their latents are, and either kind of run reports both terms.
+            train_adv = cfg.lam > 0 and cfg.align_loss == "adversarial"
+            with frozen(model.discriminator), torch.set_grad_enabled(train_adv):
+                adv = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
+            with torch.set_grad_enabled(cfg.lam > 0 and cfg.align_loss == "mmd"):
+                mmd = latent_mmd(z, dom_ids, tasks if cfg.task_conditioned_disc else None,
+                                 model.num_domains, model.num_tasks)
+            align_term = adv if cfg.align_loss == "adversarial" else mmd
+            loss = (bc if cfg.use_bc else 0.0) + cfg.lam * align_term
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
 
             sums += torch.stack([bc.detach(), adv.detach(), d_loss.detach(),
-                                 discriminator_accuracy(logits, dom_ids)])
+                                 discriminator_accuracy(logits, dom_ids), mmd.detach()])
         means = (sums / steps).tolist()
         wall = time.perf_counter() - start
         samples = steps * per_domain * len(tensors)

@@ -1,0 +1,89 @@
+"""Comparison methods, with the same interfaces as :mod:`xrobot.align` (arrays only).
+
+GAMA (Kim et al. 2020), the paper's main zero-shot baseline::
+
+    norms = fit_normalizers([src_proxy, tgt_proxy])
+    model, history = train_gama(norms[0].apply(src_proxy), norms[1].apply(tgt_proxy),
+                                norms[0].apply(src_target), num_tasks=9, cfg=GamaConfig())
+    save_gama("run/checkpoint.pt", model, cfg, norms, meta)
+    load_policy("run/checkpoint.pt").act(state, domain=1, task=target)   # g(pi_x(f(s)))
+
+:func:`load_policy` reads either kind of checkpoint -- the method's (``xrobot.align``) or GAMA's --
+by the ``kind`` field both formats store, so evaluation code needs no flag for the method.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from xrobot.baselines.gama import (GAMA_FORMAT_VERSION, GAMA_KIND, PHASES, GamaConfig, GamaModel,
+                                   LoadedGama, Transitions, adapt_policy, align_maps, fit_dynamics,
+                                   fit_source_policy, load_gama, load_gama_payload,
+                                   per_phase_progress, save_gama, train_gama, transitions)
+from xrobot.errors import XRobotError
+
+__all__ = [
+    "GamaConfig",
+    "GamaModel",
+    "LoadedGama",
+    "Transitions",
+    "transitions",
+    "train_gama",
+    "fit_dynamics",
+    "fit_source_policy",
+    "align_maps",
+    "adapt_policy",
+    "per_phase_progress",
+    "save_gama",
+    "load_gama",
+    "load_gama_payload",
+    "GAMA_KIND",
+    "GAMA_FORMAT_VERSION",
+    "PHASES",
+    "ALIGN_KIND",
+    "checkpoint_kind",
+    "load_policy",
+]
+
+#: ``kind`` of xrobot.align's checkpoints (the method's); GAMA's is :data:`GAMA_KIND`.
+ALIGN_KIND = "xrobot.align.checkpoint"
+
+
+def _read(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise XRobotError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # corrupt file, not a torch file, or unsafe (pickled objects)
+        raise XRobotError(f"{str(path)!r} is not a readable xrobot checkpoint: {err}") from None
+    if not isinstance(payload, dict):
+        raise XRobotError(f"{str(path)!r} is not an xrobot checkpoint")
+    return payload
+
+
+def checkpoint_kind(path: str | Path) -> str:
+    """The ``kind`` stored in the checkpoint at ``path`` (:data:`ALIGN_KIND` or :data:`GAMA_KIND`)."""
+    kind = _read(path).get("kind")
+    if kind not in (ALIGN_KIND, GAMA_KIND):
+        raise XRobotError(f"{str(path)!r} has checkpoint kind {kind!r}; valid kinds: "
+                          f"{ALIGN_KIND}, {GAMA_KIND}")
+    return kind
+
+
+def load_policy(path: str | Path, device: str | torch.device = "cpu"):
+    """Load any xrobot policy checkpoint: the method's (-> ``xrobot.align.LoadedPolicy``) or GAMA's
+    (-> :class:`LoadedGama`). Both answer ``.act(state, domain, task)`` and carry ``.meta``."""
+    payload = _read(path)
+    kind = payload.get("kind")
+    if kind == GAMA_KIND:
+        return load_gama_payload(payload, path, device)
+    if kind == ALIGN_KIND:
+        from xrobot.align import load_checkpoint
+
+        # load_checkpoint reads the file again (checkpoints are small); it owns that format's checks
+        return load_checkpoint(path, device)
+    raise XRobotError(f"{str(path)!r} has checkpoint kind {kind!r}; valid kinds: "
+                      f"{ALIGN_KIND}, {GAMA_KIND}")
