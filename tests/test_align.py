@@ -354,7 +354,7 @@ def test_adversarial_loss_forms():
 
 @pytest.mark.parametrize("field,value,needle", [
     ("method", "gama", "ours-s"), ("activation", "gelu", "mish"), ("device", "tpu", "cuda"),
-    ("align_loss", "mmd", "adversarial"), ("adv_form", "wgan", "confusion"),
+    ("align_loss", "wasserstein", "mmd"), ("adv_form", "wgan", "confusion"),
     ("hidden", 0, "hidden"), ("lam", -1.0, "lam"), ("lr", 0.0, "lr"),
     ("max_steps_per_epoch", 0, "max_steps_per_epoch"), ("align_epochs", -1, "align_epochs"),
 ])
