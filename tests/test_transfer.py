@@ -88,6 +88,8 @@ def test_interrupted_run_says_so(tmp_path, monkeypatch, tiny_run):
     ({"target_task": 9}, "task id 9 out of range"),
     ({"tgt": "R2D2"}, "unknown robot 'R2D2'"),
     ({"lam": -1.0}, "--lam must be >= 0"),
+    ({"align_loss": "kl"}, "unknown align loss 'kl'; valid choices: adversarial, mmd"),
+    ({"proxy_tasks_used": "3,4", "target_task": 4}, "subset of the tasks other than the target task 4"),
 ])
 def test_bad_input(kwargs, match, tmp_path):
     with pytest.raises(XRobotError, match=match):
@@ -108,3 +110,21 @@ def test_demo_file_of_other_controller_is_refused(tiny_run, tmp_path):
         f["data"].attrs["controller"] = "joint"
     with pytest.raises(XRobotError, match="holds 'joint' demos, not 'osc'"):
         run_transfer(TransferConfig(data_dir=str(data), out=str(tmp_path / "r"), **TINY))
+
+
+@pytest.mark.parametrize("kwargs", [{"method": "gama"},
+                                    {"align_loss": "mmd", "use_bc": False, "proxy_tasks_used": [0, 8]}])
+def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
+    """GAMA and the MMD / no-BC / fewer-proxy-task variants write the same run directory."""
+    cfg, _ = tiny_run
+    run_cfg = TransferConfig(data_dir=cfg.data_dir, out=str(tmp_path / "r"), **{**TINY, "video": 0, "episodes": 1},
+                             **kwargs)
+    metrics = run_transfer(run_cfg)
+    run = RunDir(run_cfg.out)
+    assert run.read_status()["state"] == "complete" and run.report.exists()
+    assert metrics["evaluation"]["num_episodes"] == 1
+    assert metrics["phases"]["align"]["history"]["samples_per_s"]
+    if "proxy_tasks_used" in kwargs:
+        assert metrics["phases"]["data"]["samples"]["tgt_proxy"] < 2 * 3 * 150
+    res = evaluate_run(run.path, robot="UR5e", episodes=1, video=0, progress=False)
+    assert len(res.episodes) == 1

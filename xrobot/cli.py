@@ -80,6 +80,9 @@ def _add_transfer(sub) -> None:
     p.add_argument("--max-steps-per-epoch", type=int, default=None)
     p.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the task id")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--align-loss", default="adversarial", help="adversarial (paper) or mmd")
+    p.add_argument("--no-bc", action="store_true", help="alignment without BC (adversarial only)")
+    p.add_argument("--proxy-tasks", default=None, help="proxy tasks for alignment (default: all others)")
     p.add_argument("--quick", action="store_true",
                    help="small defaults for a first run: " + ", ".join(f"{k}={v}" for k, v in QUICK.items()))
     p.add_argument("--no-progress", action="store_true")
@@ -98,7 +101,8 @@ def _cmd_transfer(args) -> int:
                          lam=args.lam, seed=args.seed, out=args.out, device=args.device,
                          controller=args.controller, data_dir=args.data_dir, workers=args.workers,
                          preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
-                         threads=args.threads,
+                         threads=args.threads, align_loss=args.align_loss, use_bc=not args.no_bc,
+                         proxy_tasks_used=args.proxy_tasks,
                          progress=not args.no_progress, **base)
     metrics = run_transfer(cfg)
     print(summary_text(metrics))

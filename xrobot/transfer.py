@@ -29,7 +29,8 @@ from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["METHODS", "TransferConfig", "run_transfer", "evaluate_run", "RunDir", "summary_text"]
 
-METHODS = ("ours", "ours-s")
+METHODS = ("ours", "ours-s", "gama")
+ALIGN_LOSSES = ("adversarial", "mmd")
 SOURCE, TARGET = 0, 1  # domain ids
 
 
@@ -44,7 +45,8 @@ class TransferConfig:
     target_task: int = 4
     """Task id (0-8) to transfer; the other eight are the proxy tasks used for alignment."""
     method: str = "ours-s"
-    """``ours`` (decoder sees the latent action) or ``ours-s`` (decoder also sees the state)."""
+    """``ours`` (decoder sees the latent action), ``ours-s`` (decoder also sees the state) or
+    ``gama`` (the GAMA baseline: direct state/action maps between the robots)."""
     lam: float = 0.5
     """Weight of the adversarial alignment term (paper: 0.5)."""
     demos: int = 600
@@ -74,7 +76,14 @@ class TransferConfig:
     max_steps_per_epoch: int | None = None
     """Cap on gradient steps per epoch (quick runs)."""
     task_conditioned_disc: bool = True
-    """Condition the discriminator on the task id (paper B.3)."""
+    """Condition the discriminator (or the MMD) on the task id (paper B.3)."""
+    align_loss: str = "adversarial"
+    """``adversarial`` (the paper's discriminator) or ``mmd`` (multi-scale Gaussian MMD between
+    the robots' latent states, no discriminator gradient)."""
+    use_bc: bool = True
+    """BC during alignment; False is the adversarial-only ablation (paper Table 4)."""
+    proxy_tasks_used: list[int] | None = None
+    """Proxy tasks used for alignment (default: all eight other tasks; fewer: paper Fig. 9-11)."""
     threads: int = 1
     """torch CPU threads. 1 by default: with 2 cores shared with the simulator, more threads
     measured slower here (549 vs ~5000 samples/s with 2 threads under load)."""
@@ -93,6 +102,15 @@ class TransferConfig:
         for name in ("demos", "episodes", "workers", "threads"):
             if getattr(self, name) < 1:
                 raise XRobotError(f"--{name} must be >= 1, got {getattr(self, name)}")
+        if self.align_loss not in ALIGN_LOSSES:
+            raise bad_choice("align loss", self.align_loss, ALIGN_LOSSES)
+        if self.proxy_tasks_used is not None:
+            from xrobot.envs.tasks import parse_tasks
+
+            self.proxy_tasks_used = parse_tasks(self.proxy_tasks_used)
+            if self.target_task in self.proxy_tasks_used or not self.proxy_tasks_used:
+                raise XRobotError(f"--proxy-tasks {self.proxy_tasks_used} must be a non-empty subset of "
+                                  f"the tasks other than the target task {self.target_task}")
         if self.lam < 0:
             raise XRobotError(f"--lam must be >= 0, got {self.lam}")
         if self.out is None:
@@ -102,19 +120,34 @@ class TransferConfig:
 
     @property
     def proxy_tasks(self) -> list[int]:
+        if self.proxy_tasks_used is not None:
+            return list(self.proxy_tasks_used)
         return [k for k in range(NUM_TASKS) if k != self.target_task]
 
+    def _epoch_overrides(self) -> dict:
+        out = {"seed": self.seed, "device": self.device, "lam": self.lam,
+               "max_steps_per_epoch": self.max_steps_per_epoch,
+               "task_conditioned_disc": self.task_conditioned_disc}
+        if self.align_epochs is not None:
+            out["align_epochs"] = self.align_epochs
+        if self.adapt_epochs is not None:
+            out["adapt_epochs"] = self.adapt_epochs
+        return out
+
     def align_config(self):
+        """The model/training config of the run: xrobot.align's, or GAMA's for ``gama``."""
+        if self.method == "gama":
+            from xrobot.baselines import GamaConfig
+
+            over = self._epoch_overrides()
+            # GAMA's phases: dynamics and source-policy pretraining use the alignment epochs
+            if "align_epochs" in over:
+                over["dynamics_epochs"] = over["policy_epochs"] = over["align_epochs"]
+            return GamaConfig(**over).validate()
         from xrobot.align import AlignConfig
 
-        overrides = dict(method=self.method, lam=self.lam, seed=self.seed, device=self.device,
-                         task_conditioned_disc=self.task_conditioned_disc,
-                         max_steps_per_epoch=self.max_steps_per_epoch)
-        if self.align_epochs is not None:
-            overrides["align_epochs"] = self.align_epochs
-        if self.adapt_epochs is not None:
-            overrides["adapt_epochs"] = self.adapt_epochs
-        return AlignConfig.preset(self.preset, **overrides).validate()
+        return AlignConfig.preset(self.preset, method=self.method, align_loss=self.align_loss,
+                                  use_bc=self.use_bc, **self._epoch_overrides()).validate()
 
 
 class RunDir:
@@ -211,7 +244,7 @@ def run_transfer(cfg: TransferConfig) -> dict:
     """Run one transfer end to end; returns the metrics written to ``metrics.json``."""
     import torch
 
-    from xrobot.align import LatentPolicyModel, adapt, align, fit_normalizers, save_checkpoint
+    from xrobot.align import fit_normalizers
     from xrobot.align.runtime import resolve_device, seed_everything
     from xrobot.envs.lift import EnvSpec, env_args
 
@@ -238,21 +271,12 @@ def run_transfer(cfg: TransferConfig) -> dict:
         if cfg.progress:
             print(f"training on {device}", file=sys.stderr)
         normalizers = fit_normalizers([src_proxy, tgt_proxy])
-        model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
-                                  [src_proxy.action_dim, tgt_proxy.action_dim], NUM_TASKS, acfg)
-        t = time.time()
-        align_hist = align(model, [normalizers[0].apply(src_proxy), normalizers[1].apply(tgt_proxy)],
-                           acfg, progress=_progress_bar("align", cfg.progress))
-        metrics["phases"]["align"] = {"seconds": time.time() - t, "history": align_hist}
-        metrics["throughput"] = _throughput(model, align_hist, device)
-        phases.append("align")
-        run.set_status("running", phases=phases)
-
-        t = time.time()
-        adapt_hist = adapt(model, normalizers[0].apply(src_target), acfg,
-                           progress=_progress_bar("adapt", cfg.progress))
-        metrics["phases"]["adapt"] = {"seconds": time.time() - t, "history": adapt_hist}
-        phases.append("adapt")
+        data = [normalizers[0].apply(src_proxy), normalizers[1].apply(tgt_proxy),
+                normalizers[0].apply(src_target)]
+        if cfg.method == "gama":
+            model, save = _train_gama(cfg, acfg, data, metrics, run, phases)
+        else:
+            model, save = _train_method(cfg, acfg, data, metrics, run, phases, device)
 
         spec = {role: EnvSpec(robot=robot, controller=cfg.controller, task_id=cfg.target_task).validate()
                 for role, robot in (("src", cfg.src), ("tgt", cfg.tgt))}
@@ -262,7 +286,7 @@ def run_transfer(cfg: TransferConfig) -> dict:
                 "state_layouts": {cfg.src: layouts["src"].to_json(), cfg.tgt: layouts["tgt"].to_json()},
                 "env_args": {r: env_args(spec[role]) for role, r in (("src", cfg.src), ("tgt", cfg.tgt))},
                 "transfer_config": asdict(cfg)}
-        save_checkpoint(run.checkpoint, model, acfg, normalizers, meta)
+        save(run.checkpoint, model, acfg, normalizers, meta)
         run.set_status("running", phases=phases + ["checkpoint"])
 
         t = time.time()
@@ -282,6 +306,45 @@ def run_transfer(cfg: TransferConfig) -> dict:
     except Exception as e:
         run.set_status("failed", phases=phases, error=f"{type(e).__name__}: {e}")
         raise
+
+
+def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, phases: list, device):
+    """The paper's method: alignment on both robots' proxy tasks, then adaptation."""
+    from xrobot.align import LatentPolicyModel, adapt, align, save_checkpoint
+
+    src_proxy, tgt_proxy, src_target = data
+    model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
+                              [src_proxy.action_dim, tgt_proxy.action_dim], NUM_TASKS, acfg)
+    t = time.time()
+    hist = align(model, [src_proxy, tgt_proxy], acfg, progress=_progress_bar("align", cfg.progress))
+    metrics["phases"]["align"] = {"seconds": time.time() - t, "history": hist}
+    metrics["throughput"] = _throughput(model, hist, device)
+    phases.append("align")
+    run.set_status("running", phases=phases)
+    t = time.time()
+    hist = adapt(model, src_target, acfg, progress=_progress_bar("adapt", cfg.progress))
+    metrics["phases"]["adapt"] = {"seconds": time.time() - t, "history": hist}
+    phases.append("adapt")
+    return model, save_checkpoint
+
+
+def _train_gama(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, phases: list):
+    """The GAMA baseline: target dynamics, source policy, adversarial maps, adaptation."""
+    from xrobot.baselines import per_phase_progress, save_gama, train_gama
+
+    t = time.time()
+    model, hist = train_gama(*data, num_tasks=NUM_TASKS, cfg=acfg,
+                             progress=per_phase_progress(lambda p: _progress_bar(f"gama {p}", cfg.progress)))
+    seconds = time.time() - t
+    adapt_s = float(sum(hist["adapt"].get("wall_s", [])))
+    metrics["phases"]["align"] = {"seconds": seconds - adapt_s, "history": hist["align"],
+                                  "pretraining": {k: hist[k] for k in ("dynamics", "policy") if k in hist}}
+    metrics["phases"]["adapt"] = {"seconds": adapt_s, "history": hist["adapt"]}
+    sps = hist["align"].get("samples_per_s", [])
+    metrics["throughput"] = {"align_samples_per_s": float(np.mean(sps)) if sps else 0.0}
+    phases += ["align", "adapt"]
+    run.set_status("running", phases=phases)
+    return model, save_gama
 
 
 def _throughput(model, align_hist: dict, device) -> dict:
@@ -332,7 +395,12 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
     cfg = metrics.get("config", {})
     ev = metrics.get("evaluation") or {}
     ph = metrics.get("phases", {})
-    rows = [("transfer", f"{cfg.get('src')} -> {cfg.get('tgt')}"), ("method", cfg.get("method")),
+    method = cfg.get("method")
+    if cfg.get("align_loss", "adversarial") != "adversarial" and method != "gama":
+        method = f"{method} ({cfg['align_loss']})"
+    if not cfg.get("use_bc", True):
+        method = f"{method} (no BC)"
+    rows = [("transfer", f"{cfg.get('src')} -> {cfg.get('tgt')}"), ("method", method),
             ("lambda", cfg.get("lam")), ("target task", cfg.get("target_task")),
             ("seed", cfg.get("seed")), ("demos per task", cfg.get("demos"))]
     if ev:
@@ -343,7 +411,7 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
     if al.get("disc_accuracy"):
         rows.append(("final discriminator accuracy", f"{al['disc_accuracy'][-1]:.3f}"))
     tp = metrics.get("throughput")
-    if tp:
+    if tp and "matmul_gflops" in tp:
         rows.append(("alignment throughput", f"{tp['align_samples_per_s']:.0f} samples/s on {tp['device']} "
                      f"({tp['training_gflops']:.1f} GFLOP/s of {tp['matmul_gflops']:.1f} GFLOP/s float32 matmul)"))
     for name in ("data", "align", "adapt", "evaluate"):
@@ -365,7 +433,7 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
                  progress: bool = True, write: bool = True, device: str = "cpu"):
     """Evaluate a run's checkpoint on ``robot`` (default: the target robot) and ``task``
     (default: the target task), from the run directory alone."""
-    from xrobot.align import load_checkpoint
+    from xrobot.baselines import load_policy
     from xrobot.envs.layout import StateLayout
     from xrobot.envs.lift import EnvSpec
     from xrobot.evaluate import EvalConfig, evaluate_policy
@@ -374,7 +442,7 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
     if not run.checkpoint.exists():
         status = run.read_status().get("state", "no status.json")
         raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
-    policy = load_checkpoint(run.checkpoint, device=device)
+    policy = load_policy(run.checkpoint, device=device)
     meta = policy.meta
     robot = robot or meta["tgt"]
     if robot not in meta["domains"]:
