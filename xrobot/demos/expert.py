@@ -52,11 +52,16 @@ class ExpertParams:
     ik_damping: float = 1e-3
     """Joint mode: Levenberg-Marquardt damping of the IK step (keeps it finite near singularities)."""
     robotiq_open: float = -0.6
-    """Joint mode, Robotiq 85 gripper: robosuite gripper command level (-1 fully open, 1 closed) at
-    which the gripper is held open. Fully open, the model's fingers press on their joint limits and
-    its coupling tendon on its range, and under JOINT_POSITION's compliant arm that stiff contact set
-    can start a growing finger oscillation that ends in a MuJoCo state reset. -0.6 leaves the pads
-    10.6 cm apart (12.5 cm fully open) for the 4 cm cube."""
+    """Joint mode, robosuite's Robotiq 85 model with undamped fingers: robosuite gripper command
+    level (-1 fully open, 1 closed) at which the gripper is held open instead of fully open. The
+    model's six finger joints have no damping and no armature; fully open (fingers on their joint
+    limits, coupling tendons at their range) or half open (the reset state), the linkage can start
+    a growing ~100 Hz finger oscillation under the compliant JOINT_POSITION arm, which flings the
+    cube or ends in a MuJoCo state reset (arm at qpos0, gripper near y = 0.37 m). At -0.6 it does
+    not (0 of 54 resets vs 4 fully open, 60 idle steps). The pads stay 10.6 cm apart (12.5 fully
+    open) for the 4 cm cube. Not applied once the model's finger joints have damping or armature
+    (see :func:`_undamped_robotiq85`), so demonstrations then use plain -1 / +1 commands; the
+    gripper action is 0 (hold) while the gripper rests at this level."""
 
 
 class LiftExpert:
@@ -71,7 +76,7 @@ class LiftExpert:
         if self.controller == "joint":
             self._ik = _JointIK(env, self.p)
             gripper = env.robots[0].gripper["right"]
-            if type(gripper).__name__.startswith("Robotiq85"):
+            if _undamped_robotiq85(env, gripper):
                 self._gripper, self._open_level = gripper, self.p.robotiq_open
 
     def reset(self) -> None:
@@ -154,7 +159,12 @@ class _JointIK:
       configuration (the null space of 7-DoF arms),
     * converts the joint velocity into the action by the velocity model above, and scales the whole
       vector down uniformly when a joint would exceed the controller's range: clipping each joint on
-      its own (as before) changes the direction of the motion and tilts and twists the gripper.
+      its own changes the direction of the motion and tilts and twists the gripper (up to 0.19 rad
+      on UR5e with per-joint clipping and a deadbeat step; 0.02 rad this way).
+
+    The speed limit is the controller's: at ``a = 1`` every joint moves at most ~0.16 rad/s, so a
+    joint-space demonstration takes ~110 steps where OSC takes ~60; only a stiffer ``kp`` or a larger
+    ``output_max`` in the controller configuration would shorten it.
     """
 
     def __init__(self, env, params: ExpertParams):
@@ -213,3 +223,17 @@ class _JointIK:
         peak = np.max(np.abs(action))
         return action / peak if peak > 1.0 else action
 
+
+def _undamped_robotiq85(env, gripper) -> bool:
+    """Whether ``gripper`` is robosuite 1.5.2's Robotiq 85 with all finger joints undamped and
+    without armature (the model whose open linkage goes unstable in joint mode).
+
+    Measured on UR5e (properly compiled models, fingers fully open): a finger joint damping of 0.1
+    removes the instability (180/180 joint-mode and 180/180 OSC episodes, no finger oscillation at
+    all); an armature of 1e-3 kg m^2 compiled into the model does not help: it makes every grasp
+    slip (0/15 joint, 0/15 OSC)."""
+    if not type(gripper).__name__.startswith("Robotiq85"):
+        return False
+    model = env.sim.model._model
+    dofs = [model.jnt_dofadr[model.joint(j).id] for j in gripper.joints]
+    return bool(np.all(model.dof_armature[dofs] == 0) and np.all(model.dof_damping[dofs] == 0))
