@@ -13,6 +13,7 @@ import pytest
 from xrobot.data import schema as S
 from xrobot.data.hdf5 import Episode
 from xrobot.envs.layout import PROPRIO_KEYS, StateLayout
+from xrobot.envs.robots import MODEL_VERSION
 
 SYNTH_SIZES = {"robot0_joint_pos_cos": 3, "robot0_joint_pos_sin": 3, "robot0_joint_vel": 3,
                "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2,
@@ -34,7 +35,8 @@ def synthetic_header(robot: str = "Sawyer", controller: str = "osc") -> dict:
     one = {k: np.zeros(n) for k, n in SYNTH_SIZES.items()}
     return {S.FILE_ROBOT: robot, S.FILE_CONTROLLER: controller, S.FILE_SEED: 0,
             S.ENV_ARGS: "{}", S.FILE_STATE_LAYOUT: StateLayout.from_obs(one).to_json(),
-            S.FILE_OBJECT_LAYOUT: StateLayout.from_obs(one, True).to_json(), S.FILE_VERSION: "test"}
+            S.FILE_OBJECT_LAYOUT: StateLayout.from_obs(one, True).to_json(), S.FILE_VERSION: "test",
+            S.FILE_MODEL_VERSION: MODEL_VERSION}
 
 
 @pytest.fixture(scope="session")

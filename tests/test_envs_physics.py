@@ -6,7 +6,7 @@ import pytest
 from xrobot.demos.collect import run_episode
 from xrobot.envs import make_env
 from xrobot.envs.lift import EnvSpec, INIT_EEF_BOX
-from xrobot.envs.robots import ROBOTIQ_FINGER_KP
+from xrobot.envs.robots import ROBOTIQ_FINGER_DAMPING, ROBOTIQ_FINGER_KP
 
 pytestmark = pytest.mark.sim
 
@@ -24,6 +24,8 @@ def test_ur5e_robotiq_finger_gain(fixes):
     m = env.sim.model._model
     kp = {m.actuator(a).name: m.actuator_gainprm[a, 0] for a in range(m.nu) if "finger" in m.actuator(a).name}
     assert set(kp.values()) == {ROBOTIQ_FINGER_KP if fixes else 20.0}
+    fingers = [m.jnt_dofadr[m.joint(j).id] for j in env.robots[0].gripper["right"].joints]
+    assert set(m.dof_damping[fingers]) == {ROBOTIQ_FINGER_DAMPING if fixes else 0.0}
     successes = [run_episode(spec, 4, attempt, seed=0, env=env).success for attempt in range(2)]
     # at robosuite's kp=20 the fingers stall open and the cube slips out; kp=100 holds it
     assert successes == ([True, True] if fixes else [False, False])
@@ -76,3 +78,9 @@ def test_cube_at_task_position(task):
     env.set_task(task)
     env.reset(seed=0)
     np.testing.assert_allclose(env.cube_pos()[:2] - env.table_offset[:2], block_xy(task), atol=1e-6)
+
+
+def test_cube_size_is_the_same_in_every_process():
+    # robosuite draws the cube size from its own generator; xrobot seeds it (MODEL_VERSION 2)
+    sizes = {tuple(make_env(robot=r).cube.size) for r in ("UR5e", "Sawyer")}
+    assert len(sizes) == 1

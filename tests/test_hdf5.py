@@ -90,3 +90,14 @@ def test_not_a_demo_file(tmp_path):
     (tmp_path / "junk.hdf5").write_text("not hdf5")
     with pytest.raises(XRobotError, match="cannot read"):
         DemoFile(tmp_path / "junk.hdf5")
+
+
+def test_file_of_another_model_version_is_refused(tmp_path):
+    path = tmp_path / "d.hdf5"
+    old = synthetic_header()
+    old.pop(S.FILE_MODEL_VERSION)  # files written before versioning count as version 1
+    DemoWriter(path, old).close()
+    with pytest.raises(XRobotError, match="simulation model version 1, this xrobot simulates version 2"):
+        DemoWriter(path, synthetic_header())
+    with DemoFile(path) as f:
+        assert f.model_version == 1

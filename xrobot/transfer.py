@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from xrobot import __version__
-from xrobot.envs.robots import check_controller, check_robot
+from xrobot.envs.robots import MODEL_VERSION, check_controller, check_robot
 from xrobot.envs.tasks import NUM_TASKS, check_task
 from xrobot.errors import XRobotError, bad_choice
 
@@ -189,6 +189,11 @@ def _ensure_demos(cfg: TransferConfig) -> dict[str, Path]:
             with DemoFile(path) as f:
                 if f.controller != cfg.controller:
                     raise XRobotError(f"{str(path)!r} holds {f.controller!r} demos, not {cfg.controller!r}")
+                if f.model_version != MODEL_VERSION:
+                    raise XRobotError(
+                        f"{str(path)!r} was collected on simulation model version {f.model_version}, "
+                        f"this xrobot simulates version {MODEL_VERSION}; move it aside or use another "
+                        f"--data-dir to collect anew")
                 have = f.count_by_task()
         # the target robot never needs (and never gets) demos of the target task
         tasks = range(NUM_TASKS) if robot == cfg.src else cfg.proxy_tasks
@@ -451,6 +456,10 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
     domain = meta["domains"][robot]
     layout = StateLayout.from_json(meta["state_layouts"][robot])
     spec = EnvSpec(**{**meta["env_args"][robot]["xrobot"], "task_id": task}).validate()
+    trained_on = meta["env_args"][robot].get("model_version", 1)
+    if trained_on != MODEL_VERSION:
+        print(f"warning: {run.path} was trained on simulation model version {trained_on}; "
+              f"evaluating on version {MODEL_VERSION}", file=sys.stderr)
     act = lambda state: policy.act(state, domain=domain, task=task)
     label = "zero-shot " if robot == meta["tgt"] else ""
     vdir = run.videos if write is False else run.path / "evaluations" / f"{robot}_task{task}_seed{seed}"

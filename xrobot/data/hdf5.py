@@ -83,10 +83,17 @@ class DemoWriter:
     # ---- header --------------------------------------------------------------------------
     def _check_or_write_header(self, header: dict) -> None:
         if S.FILE_ROBOT in self.data.attrs:
-            for key in (S.FILE_ROBOT, S.FILE_CONTROLLER, S.FILE_STATE_LAYOUT):
-                have, want = self.data.attrs[key], header[key]
+            keys = [S.FILE_ROBOT, S.FILE_CONTROLLER, S.FILE_STATE_LAYOUT]
+            if S.FILE_MODEL_VERSION in header:
+                keys.append(S.FILE_MODEL_VERSION)
+            for key in keys:
+                have, want = self.data.attrs.get(key, 1), header[key]
                 if have != want:
                     self.close()
+                    if key == S.FILE_MODEL_VERSION:
+                        raise XRobotError(
+                            f"{str(self.path)!r} was collected on simulation model version {have}, "
+                            f"this xrobot simulates version {want}; collect into another --out")
                     raise XRobotError(
                         f"{str(self.path)!r} holds {key} {have!r}, not {want!r}; "
                         f"choose another --out or the matching --{key.replace('state_layout', 'robot')}")
@@ -216,6 +223,10 @@ class DemoFile:
     @property
     def controller(self) -> str:
         return str(self.data.attrs[S.FILE_CONTROLLER])
+
+    @property
+    def model_version(self) -> int:
+        return int(self.data.attrs.get(S.FILE_MODEL_VERSION, 1))
 
     @property
     def env_args(self) -> dict:

@@ -31,6 +31,7 @@ FILE_SEED = "seed"
 FILE_STATE_LAYOUT = "state_layout"
 FILE_OBJECT_LAYOUT = "state_layout_with_object"
 FILE_VERSION = "xrobot_version"
+FILE_MODEL_VERSION = "model_version"  # xrobot.envs.robots.MODEL_VERSION; absent = 1
 FILE_FORMAT = "xrobot_format"
 FORMAT_VERSION = 1
 # per-task collection statistics, so a resumed run reports the whole collection

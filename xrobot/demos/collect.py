@@ -22,7 +22,7 @@ from xrobot.data import schema as S
 from xrobot.data.hdf5 import DemoWriter, Episode, TaskStats
 from xrobot.envs.layout import StateLayout
 from xrobot.envs.lift import EnvSpec, env_args, make_env
-from xrobot.envs.robots import check_controller, check_robot
+from xrobot.envs.robots import MODEL_VERSION, check_controller, check_robot
 from xrobot.envs.tasks import NUM_TASKS, block_xy, parse_tasks
 from xrobot.errors import XRobotError
 
@@ -176,6 +176,7 @@ def _header(spec: EnvSpec, cfg: CollectConfig) -> dict:
         S.FILE_STATE_LAYOUT: StateLayout.from_obs(obs).to_json(),
         S.FILE_OBJECT_LAYOUT: StateLayout.from_obs(obs, object_state=True).to_json(),
         S.FILE_VERSION: __version__,
+        S.FILE_MODEL_VERSION: MODEL_VERSION,
     }
     env.close()
     return header

@@ -20,6 +20,9 @@ from xrobot.envs.physics import instability_count
 from xrobot.envs.robots import (
     CONTROLLERS,
     ROBOTIQ_FINGER_ACTUATORS,
+    ROBOTIQ_FINGER_DAMPING,
+    ROBOSUITE_SEED,
+    MODEL_VERSION,
     ROBOTIQ_FINGER_KP,
     SAWYER_EXCLUDED_CONTACTS,
     check_controller,
@@ -32,7 +35,8 @@ __all__ = ["EnvSpec", "XLift", "register", "make_env", "env_args", "make_env_fro
            "HORIZONS", "INIT_EEF_BOX"]
 
 # Control steps (20 Hz) before an episode times out. OSC expert demonstrations last 55-70 steps;
-# joint-space ones 95-130, since JOINT_POSITION tracking (kp 50, 0.05 rad per step) lags behind.
+# joint-space ones 100-180: JOINT_POSITION moves each joint at most ~0.16 rad/s (see the joint
+# expert in xrobot.demos.expert).
 HORIZONS = {"osc": 150, "joint": 250}
 DEFAULT_HORIZON = HORIZONS["osc"]
 
@@ -111,6 +115,7 @@ def _robosuite_kwargs(spec: EnvSpec) -> dict[str, Any]:
         hard_reset=False,
         ignore_done=False,
         initialization_noise={"type": "gaussian", "magnitude": 0.0},
+        seed=ROBOSUITE_SEED,
     )
 
 
@@ -155,10 +160,15 @@ def register():
             from robosuite.models.grippers import Robotiq85Gripper
 
             robot = self.robots[0]
-            if isinstance(robot.gripper["right"], Robotiq85Gripper):
+            gripper = robot.gripper["right"]
+            if isinstance(gripper, Robotiq85Gripper):
                 for act in self.model.actuator.findall("position"):
                     if any(act.get("name", "").endswith(n) for n in ROBOTIQ_FINGER_ACTUATORS):
                         act.set("kp", str(ROBOTIQ_FINGER_KP))
+                finger_joints = set(gripper.joints)
+                for joint in self.model.worldbody.iter("joint"):
+                    if joint.get("name") in finger_joints:
+                        joint.set("damping", str(ROBOTIQ_FINGER_DAMPING))
             if robot.name == "Sawyer":
                 prefix = robot.robot_model.naming_prefix
                 for b1, b2 in SAWYER_EXCLUDED_CONTACTS:
@@ -262,6 +272,7 @@ def env_args(spec: EnvSpec) -> dict:
         "type": 1,  # robomimic EnvType.ROBOSUITE_TYPE
         "env_kwargs": _robosuite_kwargs(spec),
         "env_version": _robosuite_version(),
+        "model_version": MODEL_VERSION if spec.model_fixes else 0,
         "xrobot": asdict(spec),
     }
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from xrobot.errors import bad_choice
 
-__all__ = ["SUPPORTED_ROBOTS", "CONTROLLERS", "check_robot", "check_controller"]
+__all__ = ["SUPPORTED_ROBOTS", "CONTROLLERS", "MODEL_VERSION", "check_robot", "check_controller"]
 
 # Single-arm, fixed-base robots that robosuite 1.5.2 ships. Baxter and GR1 are bimanual, PandaOmron
 # and Tiago are mobile, PandaDex* carry dexterous hands and XArm7 has no default gripper that
@@ -26,10 +26,30 @@ CONTROLLERS = {"osc": "OSC_POSITION", "joint": "JOINT_POSITION"}
 ROBOTIQ_FINGER_KP = 100.0
 ROBOTIQ_FINGER_ACTUATORS = ("finger_1", "finger_2")
 
+# robosuite's Robotiq85 finger joints have neither damping nor armature, and the gripper's reset
+# state lies outside their ranges: under the compliant JOINT_POSITION arm (and under a learned
+# policy's intermediate gripper commands) the linkage starts a growing ~100 Hz oscillation that
+# flings the cube or ends in a MuJoCo state reset (bad QACC at a finger DOF). Damping 0.1 on the
+# six finger joints removes it (UR5e expert 180/180 in joint and in OSC mode, fully open). An
+# armature of 1e-3 instead would make every grasp slip.
+ROBOTIQ_FINGER_DAMPING = 0.1
+
 # Sawyer's link0 collision sphere (body right_l0) touches the base cylinder (right_arm_base_link) at
 # the home pose: the contact's friction locks joint j0, so grasps come slowly and tilted. The two
 # bodies can never meaningfully collide, so their contact is excluded.
 SAWYER_EXCLUDED_CONTACTS = (("right_arm_base_link", "right_l0"),)
+
+
+# Bumped whenever a fix changes the simulated dynamics: demonstrations are only valid for the
+# model they were collected on, so files and checkpoints record it and mismatches are refused.
+#   1: Robotiq85 finger kp 100; Sawyer link0/base contact excluded
+#   2: + Robotiq85 finger damping 0.1; cube size fixed by seeding robosuite (it drew 2.0-2.2 cm
+#      half-sizes from an unseeded generator, differing between processes)
+MODEL_VERSION = 2
+
+# robosuite's own generator seed: it draws the cube size (Lift: half-size 2.0-2.2 cm); nothing else
+# of Lift's randomness is used (cube placement and arm start are xrobot's, seeded per episode).
+ROBOSUITE_SEED = 0
 
 
 def check_robot(robot: str) -> str:
