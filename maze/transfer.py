@@ -43,7 +43,7 @@ from maze.envs import DEFAULT_TARGET_GOALS, MazeDomainEnv, cell_of, free_cells, 
 from maze.settings import get_maze, get_setting
 from xrobot import __version__
 from xrobot.errors import XRobotError, bad_choice
-from xrobot.transfer import RunDir
+from xrobot.report import RunDir
 
 __all__ = ["METHODS", "MazeTransferConfig", "run_maze_transfer", "evaluate_policy_on",
            "evaluate_maze_run", "alignment_score", "latent_picture", "summary_rows", "summary_text",
@@ -646,16 +646,12 @@ def _write_metrics_and_report(run: RunDir, metrics: dict, cfg: MazeTransferConfi
 
     metrics["incomplete"] = incomplete
     run.metrics.write_text(json.dumps(metrics, indent=2, default=_json_default))
-    path = write_report(run.path, metrics, {"maze_transfer": asdict(cfg), "align": acfg.to_dict()},
-                        summary_rows(metrics), _charts(metrics))
-    # xrobot.report has no slot for figures: add the latent picture as its own section.
-    path = Path(path) if path else run.report
+    figures = []
     pic = metrics.get("latent_picture")
-    if pic and path.exists():
-        doc = path.read_text()
+    if pic:
         note = ("Latent states z of corresponding state pairs from both domains (black lines join "
                 f"{pic['lines']} pairs)" if pic["lines"] else "Latent states z sampled from both domains' data")
-        section = (f'<h2>Latent space ({pic["embedding"]})</h2><p>{note}; paper Fig. 4 / 7.</p>'
-                   f'<img src="{pic["file"]}" alt="latent states">')
-        doc = doc.replace("<h2>Configuration</h2>", section + "<h2>Configuration</h2>", 1)
-        path.write_text(doc)
+        figures.append((f"Latent space ({pic['embedding']})",
+                        f'<p>{note}; paper Fig. 4 / 7.</p><img src="{pic["file"]}" alt="latent states">'))
+    write_report(run.path, metrics, {"maze_transfer": asdict(cfg), "align": acfg.to_dict()},
+                 summary_rows(metrics), _charts(metrics), figures=figures)

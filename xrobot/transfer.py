@@ -26,6 +26,7 @@ from xrobot import __version__
 from xrobot.envs.robots import MODEL_VERSION, check_controller, check_robot
 from xrobot.envs.tasks import NUM_TASKS, check_task
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.report.rundir import RunDir
 
 __all__ = ["METHODS", "TransferConfig", "run_transfer", "evaluate_run", "RunDir", "summary_text"]
 
@@ -148,32 +149,6 @@ class TransferConfig:
 
         return AlignConfig.preset(self.preset, method=self.method, align_loss=self.align_loss,
                                   use_bc=self.use_bc, **self._epoch_overrides()).validate()
-
-
-class RunDir:
-    """Paths and status of a run directory."""
-
-    def __init__(self, path: str | os.PathLike):
-        self.path = Path(path)
-        self.config = self.path / "config.json"
-        self.status = self.path / "status.json"
-        self.checkpoint = self.path / "checkpoint.pt"
-        self.metrics = self.path / "metrics.json"
-        self.videos = self.path / "videos"
-        self.report = self.path / "report.html"
-
-    def create(self) -> "RunDir":
-        try:
-            self.path.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise XRobotError(f"cannot create run directory {str(self.path)!r}: {e.strerror}") from None
-        return self
-
-    def set_status(self, state: str, **extra) -> None:
-        self.status.write_text(json.dumps({"state": state, "time": time.time(), **extra}, indent=2))
-
-    def read_status(self) -> dict:
-        return json.loads(self.status.read_text()) if self.status.exists() else {}
 
 
 def _ensure_demos(cfg: TransferConfig) -> dict[str, Path]:

@@ -52,8 +52,10 @@ def _table(rows: Sequence[tuple[str, object]]) -> str:
 
 
 def write_report(run_dir: str | os.PathLike, metrics: dict, config: dict,
-                 summary_rows: Sequence[tuple[str, object]], charts: Sequence[tuple[str, dict]]) -> Path:
-    """Write ``run_dir/report.html``; video paths in ``metrics['evaluation']`` are made relative."""
+                 summary_rows: Sequence[tuple[str, object]], charts: Sequence[tuple[str, dict]],
+                 figures: Sequence[tuple[str, str]] = ()) -> Path:
+    """Write ``run_dir/report.html``; video paths in ``metrics['evaluation']`` are made relative.
+    ``figures`` are extra ``(title, html)`` sections (e.g. an inline SVG) placed after the charts."""
     run_dir = Path(run_dir)
     evaluation = metrics.get("evaluation") or {}
     videos = []
@@ -73,6 +75,7 @@ figure{{display:inline-block;margin:4px}} figcaption{{font-size:12px;text-align:
 <h1>xrobot run: {html.escape(run_dir.name)}</h1>
 <h2>Summary</h2>{_table(summary_rows)}
 <h2>Training</h2><div class="charts">{chart_html}</div>
+{"".join(f"<h2>{html.escape(t)}</h2>{body}" for t, body in figures)}
 <h2>Rollouts ({len(videos)} videos)</h2><div>{"".join(videos) or "<p>no videos recorded</p>"}</div>
 <h2>Configuration</h2><pre>{html.escape(json.dumps(config, indent=2))}</pre>
 </body></html>"""

@@ -1,0 +1,38 @@
+"""A run directory's files and its status, shared by the robot and maze pipelines."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from xrobot.errors import XRobotError
+
+__all__ = ["RunDir"]
+
+
+class RunDir:
+    """Paths and status of a run directory."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.config = self.path / "config.json"
+        self.status = self.path / "status.json"
+        self.checkpoint = self.path / "checkpoint.pt"
+        self.metrics = self.path / "metrics.json"
+        self.videos = self.path / "videos"
+        self.report = self.path / "report.html"
+
+    def create(self) -> "RunDir":
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise XRobotError(f"cannot create run directory {str(self.path)!r}: {e.strerror}") from None
+        return self
+
+    def set_status(self, state: str, **extra) -> None:
+        self.status.write_text(json.dumps({"state": state, "time": time.time(), **extra}, indent=2))
+
+    def read_status(self) -> dict:
+        return json.loads(self.status.read_text()) if self.status.exists() else {}
