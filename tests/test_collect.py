@@ -94,6 +94,7 @@ def test_existing_file_of_another_robot_is_refused(small_collection):
 
 @pytest.mark.parametrize("kwargs,match", [
     ({"robot": "Robby"}, "unknown robot 'Robby'; valid choices: Sawyer, UR5e"),
+    ({"robot": "Jaco"}, "cannot lift the cube with Jaco's gripper; robots it collects on: Sawyer, UR5e, Panda"),
     ({"tasks": "0,9"}, "task id 9 out of range"),
     ({"controller": "torque"}, "unknown controller 'torque'; valid choices: osc, joint"),
     ({"episodes": -1}, "--episodes must be >= 0"),

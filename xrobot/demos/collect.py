@@ -22,7 +22,8 @@ from xrobot.data import schema as S
 from xrobot.data.hdf5 import DemoWriter, Episode, TaskStats
 from xrobot.envs.layout import StateLayout
 from xrobot.envs.lift import EnvSpec, env_args, make_env
-from xrobot.envs.robots import MODEL_VERSION, check_controller, check_robot
+from xrobot.envs.robots import (MODEL_VERSION, NO_EXPERT_ROBOTS, SUPPORTED_ROBOTS, check_controller,
+                                 check_robot)
 from xrobot.envs.tasks import NUM_TASKS, block_xy, parse_tasks
 from xrobot.errors import XRobotError
 
@@ -59,6 +60,10 @@ class CollectConfig:
 
     def validate(self) -> "CollectConfig":
         check_robot(self.robot)
+        if self.robot in NO_EXPERT_ROBOTS:
+            able = [r for r in SUPPORTED_ROBOTS if r not in NO_EXPERT_ROBOTS]
+            raise XRobotError(f"the scripted expert cannot lift the cube with {self.robot}'s gripper; "
+                              f"robots it collects on: {', '.join(able)}")
         check_controller(self.controller)
         self.tasks = parse_tasks(self.tasks)
         if self.episodes < 0:

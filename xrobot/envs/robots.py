@@ -8,12 +8,17 @@ from __future__ import annotations
 
 from xrobot.errors import bad_choice
 
-__all__ = ["SUPPORTED_ROBOTS", "CONTROLLERS", "MODEL_VERSION", "check_robot", "check_controller"]
+__all__ = ["SUPPORTED_ROBOTS", "NO_EXPERT_ROBOTS", "CONTROLLERS", "MODEL_VERSION", "check_robot", "check_controller"]
 
 # Single-arm, fixed-base robots that robosuite 1.5.2 ships. Baxter and GR1 are bimanual, PandaOmron
 # and Tiago are mobile, PandaDex* carry dexterous hands and XArm7 has no default gripper that
 # closes on the cube with the GRIP controller: Lift's one-arm, one-gripper setting does not fit them.
 SUPPORTED_ROBOTS = ("Sawyer", "UR5e", "Panda", "IIWA", "Jaco", "Kinova3")
+
+# Robots whose gripper the scripted expert cannot lift the cube with: Jaco's three-finger hand
+# closes around the 4 cm cube without holding it (0/3 lifts measured at tasks 0, 4, 8; Panda,
+# IIWA and Kinova3 lifted 3/3). Their envs work; collecting demonstrations on them is refused.
+NO_EXPERT_ROBOTS = ("Jaco",)
 
 # Arm controllers. ``osc``: robosuite OSC_POSITION, action = [dx, dy, dz, gripper] in [-1, 1], the
 # paper's action space, identical for every robot. ``joint``: JOINT_POSITION deltas, action =
