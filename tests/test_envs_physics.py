@@ -84,3 +84,9 @@ def test_cube_size_is_the_same_in_every_process():
     # robosuite draws the cube size from its own generator; xrobot seeds it (MODEL_VERSION 2)
     sizes = {tuple(make_env(robot=r).cube.size) for r in ("UR5e", "Sawyer")}
     assert len(sizes) == 1
+
+
+@pytest.mark.parametrize("robot", ["Panda", "IIWA", "Kinova3"])
+def test_other_single_arm_robots_lift(robot):
+    spec = EnvSpec(robot=robot).validate()
+    assert run_episode(spec, 4, attempt=0, seed=0, env=make_env(spec)).success
