@@ -43,7 +43,7 @@ from maze.envs import DEFAULT_TARGET_GOALS, MazeDomainEnv, cell_of, free_cells, 
 from maze.settings import get_maze, get_setting
 from xrobot import __version__
 from xrobot.errors import XRobotError, bad_choice
-from xrobot.report import RunDir
+from xrobot.report import RunDir, epoch_progress, format_rows
 
 __all__ = ["METHODS", "MazeTransferConfig", "run_maze_transfer", "evaluate_policy_on",
            "evaluate_maze_run", "alignment_score", "latent_picture", "summary_rows", "summary_text",
@@ -199,25 +199,6 @@ def _load_domains(cfg: MazeTransferConfig, paths: dict[str, Path]):
     as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts)
     return (as_domain(src_proxy, SOURCE), as_domain(tgt, TARGET), as_domain(src_target, SOURCE),
             {"source": src.layout, "target": tgt.layout})
-
-
-def _progress_bar(desc: str, enabled: bool):
-    """A progress callback for xrobot.align's loops (called with each epoch's row)."""
-    from tqdm import tqdm
-
-    state: dict = {"bar": None}
-
-    def callback(row: dict) -> None:
-        if state["bar"] is None:
-            state["bar"] = tqdm(total=row["epochs"], desc=desc, unit="epoch", disable=not enabled,
-                                file=sys.stderr)
-        state["bar"].update(1)
-        state["bar"].set_postfix({k: f"{v:.3g}" for k, v in row.items()
-                                  if k in ("bc_loss", "adv_loss", "disc_accuracy")})
-        if row["epoch"] >= row["epochs"]:
-            state["bar"].close()
-
-    return callback
 
 
 # ---- evaluation ---------------------------------------------------------------------------------
@@ -498,12 +479,12 @@ def _run(cfg: MazeTransferConfig) -> dict:
         model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
                                   [src_proxy.action_dim, tgt_proxy.action_dim], n_tasks, acfg)
         t = time.time()
-        hist = align(model, data, acfg, progress=_progress_bar("align", cfg.progress))
+        hist = align(model, data, acfg, progress=epoch_progress("align", cfg.progress))
         done("align", t, history=hist)
 
         t = time.time()
         hist = adapt(model, normalizers[SOURCE].apply(src_target), acfg,
-                     progress=_progress_bar("adapt", cfg.progress))
+                     progress=epoch_progress("adapt", cfg.progress))
         done("adapt", t, history=hist)
 
         meta = {"kind": "maze", "xrobot_version": __version__, "setting": s.key, "maze": cfg.maze,
@@ -540,7 +521,7 @@ def _run(cfg: MazeTransferConfig) -> dict:
             acfg0 = cfg.align_config(lam=0.0)
             seed_everything(acfg0.seed)
             twin = LatentPolicyModel(model.state_dims, model.action_dims, n_tasks, acfg0)
-            hist0 = align(twin, data, acfg0, progress=_progress_bar("align lam=0", cfg.progress))
+            hist0 = align(twin, data, acfg0, progress=epoch_progress("align lam=0", cfg.progress))
             done("align_no_adv", t, history=hist0)
         scoring_states = src_proxy.states
         if cfg.score and s.correspondence:
@@ -575,14 +556,6 @@ def _run(cfg: MazeTransferConfig) -> dict:
 
 
 # ---- metrics and report --------------------------------------------------------------------------
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o).__name__)
-
-
 def _charts(metrics: dict) -> list[tuple[str, dict]]:
     out = []
     ph = metrics.get("phases", {})
@@ -635,9 +608,7 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
 
 
 def summary_text(metrics: dict) -> str:
-    rows = summary_rows(metrics)
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+    return format_rows(summary_rows(metrics))
 
 
 def _write_metrics_and_report(run: RunDir, metrics: dict, cfg: MazeTransferConfig, acfg,
@@ -645,7 +616,7 @@ def _write_metrics_and_report(run: RunDir, metrics: dict, cfg: MazeTransferConfi
     from xrobot.report import write_report
 
     metrics["incomplete"] = incomplete
-    run.metrics.write_text(json.dumps(metrics, indent=2, default=_json_default))
+    run.write_metrics(metrics)
     figures = []
     pic = metrics.get("latent_picture")
     if pic:

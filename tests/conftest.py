@@ -12,7 +12,7 @@ import pytest
 
 from xrobot.data import schema as S
 from xrobot.data.hdf5 import Episode
-from xrobot.envs.layout import PROPRIO_KEYS, StateLayout
+from xrobot.envs.layout import StateLayout
 from xrobot.envs.robots import MODEL_VERSION
 
 SYNTH_SIZES = {"robot0_joint_pos_cos": 3, "robot0_joint_pos_sin": 3, "robot0_joint_vel": 3,

@@ -2,7 +2,6 @@
 
 import json
 
-import h5py
 import numpy as np
 import pytest
 
@@ -108,7 +107,6 @@ def test_bad_input(kwargs, match):
 
 def test_killed_collection_resumes(tmp_path):
     """SIGTERM mid-collection: exit 130, every complete demo kept, the rerun completes the rest."""
-    import os
     import signal
     import subprocess
     import sys

@@ -17,7 +17,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,7 @@ from xrobot import __version__
 from xrobot.envs.robots import MODEL_VERSION, check_controller, check_robot
 from xrobot.envs.tasks import NUM_TASKS, check_task
 from xrobot.errors import XRobotError, bad_choice
-from xrobot.report.rundir import RunDir
+from xrobot.report import RunDir, epoch_progress, format_rows
 
 __all__ = ["METHODS", "TransferConfig", "run_transfer", "evaluate_run", "RunDir", "summary_text"]
 
@@ -201,25 +201,6 @@ def _load_domains(cfg: TransferConfig, paths: dict[str, Path]):
             {"src": src.layout, "tgt": tgt.layout})
 
 
-def _progress_bar(desc: str, enabled: bool):
-    """A callback for xrobot.align's training loops (called with each epoch's row): a tqdm bar."""
-    from tqdm import tqdm
-
-    state = {"bar": None}
-    shown = ("bc_loss", "adv_loss", "disc_accuracy")
-
-    def callback(row: dict) -> None:
-        if state["bar"] is None:
-            state["bar"] = tqdm(total=row["epochs"], desc=desc, unit="epoch", disable=not enabled,
-                                file=sys.stderr)
-        state["bar"].update(1)
-        state["bar"].set_postfix({k: f"{row[k]:.3g}" for k in shown if k in row})
-        if row["epoch"] >= row["epochs"]:
-            state["bar"].close()
-
-    return callback
-
-
 def run_transfer(cfg: TransferConfig) -> dict:
     """Run one transfer end to end; returns the metrics written to ``metrics.json``."""
     import torch
@@ -296,13 +277,13 @@ def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, p
     model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
                               [src_proxy.action_dim, tgt_proxy.action_dim], NUM_TASKS, acfg)
     t = time.time()
-    hist = align(model, [src_proxy, tgt_proxy], acfg, progress=_progress_bar("align", cfg.progress))
+    hist = align(model, [src_proxy, tgt_proxy], acfg, progress=epoch_progress("align", cfg.progress))
     metrics["phases"]["align"] = {"seconds": time.time() - t, "history": hist}
     metrics["throughput"] = _throughput(model, hist, device)
     phases.append("align")
     run.set_status("running", phases=phases)
     t = time.time()
-    hist = adapt(model, src_target, acfg, progress=_progress_bar("adapt", cfg.progress))
+    hist = adapt(model, src_target, acfg, progress=epoch_progress("adapt", cfg.progress))
     metrics["phases"]["adapt"] = {"seconds": time.time() - t, "history": hist}
     phases.append("adapt")
     return model, save_checkpoint
@@ -314,7 +295,7 @@ def _train_gama(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, pha
 
     t = time.time()
     model, hist = train_gama(*data, num_tasks=NUM_TASKS, cfg=acfg,
-                             progress=per_phase_progress(lambda p: _progress_bar(f"gama {p}", cfg.progress)))
+                             progress=per_phase_progress(lambda p: epoch_progress(f"gama {p}", cfg.progress)))
     seconds = time.time() - t
     adapt_s = float(sum(hist["adapt"].get("wall_s", [])))
     metrics["phases"]["align"] = {"seconds": seconds - adapt_s, "history": hist["align"],
@@ -343,17 +324,9 @@ def _write_metrics_and_report(run: RunDir, metrics: dict, cfg: TransferConfig, a
     from xrobot.report import write_report
 
     metrics["incomplete"] = incomplete
-    run.metrics.write_text(json.dumps(metrics, indent=2, default=_json_default))
+    run.write_metrics(metrics)
     write_report(run.path, metrics, {"transfer": asdict(cfg), "align": acfg.to_dict()},
                  summary_rows(metrics), _charts(metrics))
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o).__name__)
 
 
 def _charts(metrics: dict) -> list[tuple[str, dict]]:
@@ -403,9 +376,7 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
 
 
 def summary_text(metrics: dict) -> str:
-    rows = summary_rows(metrics)
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+    return format_rows(summary_rows(metrics))
 
 
 def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int | None = None,

@@ -10,7 +10,7 @@ stored with every dataset rebuilds it with ``robosuite.make(env_name, **env_kwar
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np

@@ -1,6 +1,7 @@
 """Run reports: summary tables, loss curves and rollout videos in one HTML page."""
 
+from xrobot.report.console import epoch_progress, format_rows
 from xrobot.report.html import svg_line_chart, write_report
 from xrobot.report.rundir import RunDir
 
-__all__ = ["RunDir", "svg_line_chart", "write_report"]
+__all__ = ["RunDir", "epoch_progress", "format_rows", "svg_line_chart", "write_report"]

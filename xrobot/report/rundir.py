@@ -7,6 +7,8 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
+
 from xrobot.errors import XRobotError
 
 __all__ = ["RunDir"]
@@ -34,5 +36,16 @@ class RunDir:
     def set_status(self, state: str, **extra) -> None:
         self.status.write_text(json.dumps({"state": state, "time": time.time(), **extra}, indent=2))
 
+    def write_metrics(self, metrics: dict) -> None:
+        self.metrics.write_text(json.dumps(metrics, indent=2, default=_json_default))
+
     def read_status(self) -> dict:
         return json.loads(self.status.read_text()) if self.status.exists() else {}
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
