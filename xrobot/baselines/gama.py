@@ -81,6 +81,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from xrobot.align.checkpoint import LoadedPolicy
 from xrobot.align.data import DomainData, Normalizer
 from xrobot.align.runtime import resolve_device, seed_everything
 from xrobot.align.sampling import IndexStream, steps_per_epoch
@@ -355,6 +356,7 @@ class GamaModel(nn.Module):
                               f"action_dims={action_dims}, num_tasks={num_tasks}")
         self.cfg = dataclasses.replace(cfg)
         self.state_dims, self.action_dims, self.num_tasks = state_dims, action_dims, int(num_tasks)
+        self.num_domains = 2
         (sx, sy), (ax, ay) = state_dims, action_dims
         act = cfg.activation
         self.state_map = _mlp(sy, cfg.map_hidden, sx, act)                    # f: S_y -> S_x
@@ -672,52 +674,15 @@ def train_gama(src_proxy: DomainData, tgt_proxy: DomainData, src_target: DomainD
 
 # -- checkpoints -----------------------------------------------------------------------------------
 
-class LoadedGama:
-    """A trained GAMA model ready to act, shaped like :class:`xrobot.align.LoadedPolicy`.
+class LoadedGama(LoadedPolicy):
+    """A trained GAMA model ready to act: :class:`xrobot.align.LoadedPolicy`'s interface and its
+    checks, over a :class:`GamaModel` (whose ``forward`` does the domain dispatch).
 
     ``act(state, domain, task)``: domain 1 (target) runs ``g(pi_x(f(s)))``, domain 0 (source)
-    runs ``pi_x(s)``; raw states in (normalised here), actions in [-1, 1] out. Attributes:
-    ``model``, ``config``, ``normalizers`` (source, target), ``meta``, ``device``.
+    runs ``pi_x(s)``; raw states in (normalised here), actions in [-1, 1] out.
     """
 
     kind = GAMA_KIND
-
-    def __init__(self, model: GamaModel, config: GamaConfig, normalizers: list[Normalizer],
-                 meta: dict[str, Any] | None = None, device: str | torch.device = "cpu"):
-        _check_normalizers(model, normalizers)
-        self.device = resolve_device(device)
-        self.model = model.to(self.device).eval()
-        self.config, self.normalizers, self.meta = config, list(normalizers), dict(meta or {})
-
-    @property
-    def state_dims(self) -> list[int]:
-        return self.model.state_dims
-
-    @property
-    def action_dims(self) -> list[int]:
-        return self.model.action_dims
-
-    @property
-    def num_tasks(self) -> int:
-        return self.model.num_tasks
-
-    @torch.no_grad()
-    def act(self, state: np.ndarray, domain: int, task: int) -> np.ndarray:
-        """Action(s) for raw state(s) ``[S]`` or ``[N, S]`` of ``domain`` in ``task``."""
-        domain, task = int(domain), int(task)
-        if domain not in (SOURCE, TARGET):
-            raise bad_choice("domain", domain, (SOURCE, TARGET))
-        if not 0 <= task < self.model.num_tasks:
-            raise bad_choice("task", task, range(self.model.num_tasks))
-        state = np.asarray(state, dtype=np.float32)
-        single, dim = state.ndim == 1, self.model.state_dims[domain]
-        if state.ndim not in (1, 2) or state.shape[-1] != dim:
-            raise XRobotError(f"domain {domain} expects states of shape [{dim}] or [N, {dim}], "
-                              f"got {state.shape}")
-        s = self.normalizers[domain].normalize(state.reshape(-1, dim))
-        s = torch.from_numpy(np.ascontiguousarray(s)).to(self.device)
-        action = self.model(s, domain, task).cpu().numpy()
-        return action[0] if single else action
 
 
 def _check_normalizers(model: GamaModel, normalizers: list[Normalizer]) -> None:
