@@ -82,24 +82,17 @@ class LoadedPolicy:
         return action[0] if single else action
 
 
-def save_checkpoint(path: str | Path, model: LatentPolicyModel, cfg: AlignConfig,
-                    normalizers: list[Normalizer], meta: dict[str, Any] | None = None) -> Path:
-    """Write everything needed to rebuild and run ``model`` to ``path``; returns the path.
-
-    ``meta`` must be JSON-serialisable (env metadata, robot names, target task, run info...).
-    """
-    cfg.validate()
-    cfg.check_architecture(model.cfg)  # the file rebuilds the network from cfg
+def write_payload(path: str | Path, kind: str, version: int, model, cfg, normalizers: list[Normalizer],
+                  meta: dict[str, Any] | None) -> Path:
+    """Write a self-contained checkpoint of plain data (loads with ``weights_only=True``):
+    ``kind`` and ``version`` say which format it is; the model is rebuilt from ``dims`` + config."""
     try:
         meta_json = json.dumps(meta or {}, sort_keys=True)
     except TypeError as err:
         raise XRobotError(f"checkpoint meta must be JSON-serialisable: {err}") from None
-    if len(normalizers) != model.num_domains:
-        raise XRobotError(f"need one normaliser per domain ({model.num_domains}), "
-                          f"got {len(normalizers)}")
     payload = {
-        "kind": _KIND,
-        "format_version": FORMAT_VERSION,
+        "kind": kind,
+        "format_version": version,
         "config": cfg.to_dict(),
         "dims": model.dims(),
         # CPU copies: a checkpoint written on a GPU machine loads anywhere.
@@ -115,8 +108,8 @@ def save_checkpoint(path: str | Path, model: LatentPolicyModel, cfg: AlignConfig
     return path
 
 
-def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> LoadedPolicy:
-    """Rebuild the model stored at ``path`` from its own dims and config and load its weights."""
+def read_payload(path: str | Path) -> dict:
+    """The raw checkpoint dict at ``path``, with a clear error for a missing or unreadable file."""
     path = Path(path)
     if not path.is_file():
         raise XRobotError(f"checkpoint {str(path)!r} does not exist")
@@ -124,18 +117,47 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # corrupt file, not a torch file, or unsafe (pickled objects)
         raise XRobotError(f"{str(path)!r} is not a readable xrobot checkpoint: {err}") from None
-    if not isinstance(payload, dict) or payload.get("kind") != _KIND:
-        raise XRobotError(f"{str(path)!r} is not an xrobot.align checkpoint")
-    version = payload.get("format_version")
-    if version != FORMAT_VERSION:
-        raise XRobotError(f"checkpoint {str(path)!r} has format version {version}, this xrobot "
-                          f"reads format version {FORMAT_VERSION}")
-    cfg = AlignConfig.from_dict(payload["config"]).validate()
+    if not isinstance(payload, dict):
+        raise XRobotError(f"{str(path)!r} is not an xrobot checkpoint")
+    return payload
+
+
+def restore(payload: dict, kind: str, version: int, config_cls, model_cls, loaded_cls,
+            path: str | Path = "<payload>", device: str | torch.device = "cpu"):
+    """Rebuild ``loaded_cls(model, cfg, normalizers, meta, device)`` from a checkpoint payload
+    written by :func:`write_payload` with this ``kind``, refusing another format version."""
+    if payload.get("kind") != kind:
+        raise XRobotError(f"{str(path)!r} is not a {kind} checkpoint (kind {payload.get('kind')!r})")
+    have = payload.get("format_version")
+    if have != version:
+        raise XRobotError(f"checkpoint {str(path)!r} has format version {have}, this xrobot "
+                          f"reads format version {version}")
+    cfg = config_cls.from_dict(payload["config"]).validate()
     dims = payload["dims"]
     # Built on the meta device: no wasted random init (and the caller's RNG state is untouched);
     # the stored tensors are then assigned as the parameters. Strict: names and shapes must match.
     with torch.device("meta"):
-        model = LatentPolicyModel(dims["state_dims"], dims["action_dims"], dims["num_tasks"], cfg)
+        model = model_cls(dims["state_dims"], dims["action_dims"], dims["num_tasks"], cfg)
     model.load_state_dict(payload["model_state"], assign=True)
     normalizers = [Normalizer.from_state_dict(n) for n in payload["normalizers"]]
-    return LoadedPolicy(model, cfg, normalizers, json.loads(payload["meta_json"]), device)
+    return loaded_cls(model, cfg, normalizers, json.loads(payload["meta_json"]), device)
+
+
+def save_checkpoint(path: str | Path, model: LatentPolicyModel, cfg: AlignConfig,
+                    normalizers: list[Normalizer], meta: dict[str, Any] | None = None) -> Path:
+    """Write everything needed to rebuild and run ``model`` to ``path``; returns the path.
+
+    ``meta`` must be JSON-serialisable (env metadata, robot names, target task, run info...).
+    """
+    cfg.validate()
+    cfg.check_architecture(model.cfg)  # the file rebuilds the network from cfg
+    if len(normalizers) != model.num_domains:
+        raise XRobotError(f"need one normaliser per domain ({model.num_domains}), "
+                          f"got {len(normalizers)}")
+    return write_payload(path, _KIND, FORMAT_VERSION, model, cfg, normalizers, meta)
+
+
+def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> LoadedPolicy:
+    """Rebuild the model stored at ``path`` from its own dims and config and load its weights."""
+    return restore(read_payload(path), _KIND, FORMAT_VERSION, AlignConfig, LatentPolicyModel,
+                   LoadedPolicy, path, device)

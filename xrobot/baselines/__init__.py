@@ -22,6 +22,7 @@ from xrobot.baselines.gama import (GAMA_FORMAT_VERSION, GAMA_KIND, PHASES, GamaC
                                    LoadedGama, Transitions, adapt_policy, align_maps, fit_dynamics,
                                    fit_source_policy, load_gama, load_gama_payload,
                                    per_phase_progress, save_gama, train_gama, transitions)
+from xrobot.align.checkpoint import read_payload
 from xrobot.errors import XRobotError
 
 __all__ = [
@@ -51,22 +52,9 @@ __all__ = [
 ALIGN_KIND = "xrobot.align.checkpoint"
 
 
-def _read(path: str | Path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise XRobotError(f"checkpoint {str(path)!r} does not exist")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # corrupt file, not a torch file, or unsafe (pickled objects)
-        raise XRobotError(f"{str(path)!r} is not a readable xrobot checkpoint: {err}") from None
-    if not isinstance(payload, dict):
-        raise XRobotError(f"{str(path)!r} is not an xrobot checkpoint")
-    return payload
-
-
 def checkpoint_kind(path: str | Path) -> str:
     """The ``kind`` stored in the checkpoint at ``path`` (:data:`ALIGN_KIND` or :data:`GAMA_KIND`)."""
-    kind = _read(path).get("kind")
+    kind = read_payload(path).get("kind")
     if kind not in (ALIGN_KIND, GAMA_KIND):
         raise XRobotError(f"{str(path)!r} has checkpoint kind {kind!r}; valid kinds: "
                           f"{ALIGN_KIND}, {GAMA_KIND}")
@@ -76,7 +64,7 @@ def checkpoint_kind(path: str | Path) -> str:
 def load_policy(path: str | Path, device: str | torch.device = "cpu"):
     """Load any xrobot policy checkpoint: the method's (-> ``xrobot.align.LoadedPolicy``) or GAMA's
     (-> :class:`LoadedGama`). Both answer ``.act(state, domain, task)`` and carry ``.meta``."""
-    payload = _read(path)
+    payload = read_payload(path)
     kind = payload.get("kind")
     if kind == GAMA_KIND:
         return load_gama_payload(payload, path, device)

@@ -70,7 +70,6 @@ samples, align over the larger of (source transitions, target samples) in batche
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,7 +80,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from xrobot.align.checkpoint import LoadedPolicy
+from xrobot.align.checkpoint import LoadedPolicy, read_payload, restore, write_payload
 from xrobot.align.data import DomainData, Normalizer
 from xrobot.align.runtime import resolve_device, seed_everything
 from xrobot.align.sampling import IndexStream, steps_per_epoch
@@ -704,55 +703,16 @@ def save_gama(path: str | Path, model: GamaModel, cfg: GamaConfig, normalizers: 
     cfg.validate()
     cfg.check_architecture(model.cfg)
     _check_normalizers(model, normalizers)
-    try:
-        meta_json = json.dumps(meta or {}, sort_keys=True)
-    except TypeError as err:
-        raise XRobotError(f"checkpoint meta must be JSON-serialisable: {err}") from None
-    payload = {
-        "kind": GAMA_KIND,
-        "format_version": GAMA_FORMAT_VERSION,
-        "config": cfg.to_dict(),
-        "dims": model.dims(),
-        "model_state": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
-        "normalizers": [n.state_dict() for n in normalizers],
-        "meta_json": meta_json,
-    }
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)  # atomic
-    return path
+    return write_payload(path, GAMA_KIND, GAMA_FORMAT_VERSION, model, cfg, normalizers, meta)
 
 
 def load_gama_payload(payload: dict, path: str | Path = "<payload>",
                       device: str | torch.device = "cpu") -> LoadedGama:
     """Rebuild a :class:`LoadedGama` from an already loaded checkpoint ``payload``."""
-    if not isinstance(payload, dict) or payload.get("kind") != GAMA_KIND:
-        raise XRobotError(f"{str(path)!r} is not a GAMA checkpoint")
-    version = payload.get("format_version")
-    if version != GAMA_FORMAT_VERSION:
-        raise XRobotError(f"GAMA checkpoint {str(path)!r} has format version {version}, this "
-                          f"xrobot reads format version {GAMA_FORMAT_VERSION}")
-    cfg = GamaConfig.from_dict(payload["config"]).validate()
-    dims = payload["dims"]
-    with torch.device("meta"):  # no wasted init, caller's RNG untouched; weights assigned below
-        model = GamaModel(dims["state_dims"], dims["action_dims"], dims["num_tasks"], cfg)
-    model.load_state_dict(payload["model_state"], assign=True)
-    normalizers = [Normalizer.from_state_dict(n) for n in payload["normalizers"]]
-    return LoadedGama(model, cfg, normalizers, json.loads(payload["meta_json"]), device)
-
-
-def _read_payload(path: str | Path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise XRobotError(f"checkpoint {str(path)!r} does not exist")
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # corrupt, not a torch file, or unsafe (pickled objects)
-        raise XRobotError(f"{str(path)!r} is not a readable xrobot checkpoint: {err}") from None
+    return restore(payload, GAMA_KIND, GAMA_FORMAT_VERSION, GamaConfig, GamaModel, LoadedGama,
+                   path, device)
 
 
 def load_gama(path: str | Path, device: str | torch.device = "cpu") -> LoadedGama:
     """Load a checkpoint written by :func:`save_gama`."""
-    return load_gama_payload(_read_payload(path), path, device)
+    return load_gama_payload(read_payload(path), path, device)
