@@ -104,6 +104,9 @@ def _cmd_transfer(args) -> int:
                          threads=args.threads, align_loss=args.align_loss, use_bc=not args.no_bc,
                          proxy_tasks_used=args.proxy_tasks,
                          progress=not args.no_progress, **base)
+    if args.quick and args.out is None:  # keep quick runs apart from full runs of the same name
+        cfg.validate()
+        cfg.out = os.path.join(os.path.dirname(cfg.out), "quick_" + os.path.basename(cfg.out))
     metrics = run_transfer(cfg)
     print(summary_text(metrics))
     print(f"run directory: {cfg.out}  (report: {cfg.out}/report.html)")
