@@ -22,3 +22,20 @@ def test_task_out_of_range():
 def test_help_lists_commands():
     r = _run("--help")
     assert r.returncode == 0 and "collect" in r.stdout
+
+
+def test_quick_transfer_defaults_and_run_dir(monkeypatch):
+    import xrobot.cli as cli
+    import xrobot.transfer as transfer
+
+    seen = {}
+
+    def fake_run(cfg):
+        seen["cfg"] = cfg
+        return {"config": {}, "phases": {}}
+
+    monkeypatch.setattr(transfer, "run_transfer", fake_run)
+    assert cli.main(["transfer", "--quick", "--no-progress"]) == 0
+    cfg = seen["cfg"]
+    assert cfg.demos == cli.QUICK["demos"] and cfg.episodes == cli.QUICK["episodes"]
+    assert cfg.out.endswith("quick_Sawyer-UR5e_ours-s_lam0.5_task4_seed0")
