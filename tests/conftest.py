@@ -39,6 +39,17 @@ def synthetic_header(robot: str = "Sawyer", controller: str = "osc") -> dict:
             S.FILE_MODEL_VERSION: MODEL_VERSION}
 
 
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Tiny networks train fastest on one thread; restored so other test modules are unaffected."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def small_collection(tmp_path_factory):
     """A real UR5e OSC collection: 2 demos on each of tasks 0 and 4, with one video."""

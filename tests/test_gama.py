@@ -27,12 +27,8 @@ from xrobot.baselines import (ALIGN_KIND, GAMA_FORMAT_VERSION, PHASES, GamaConfi
 from xrobot.errors import XRobotError
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+# tiny networks train fastest on one thread (fixture in conftest.py)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def with_episodes(data: DomainData) -> DomainData:

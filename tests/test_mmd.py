@@ -19,12 +19,8 @@ from xrobot.align.losses import MMD_BANDWIDTHS, latent_mmd, mmd2
 from xrobot.errors import XRobotError
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+# tiny networks train fastest on one thread (fixture in conftest.py)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def reference_mmd(z: np.ndarray, dom: np.ndarray, task: np.ndarray, unbiased: bool) -> float:

@@ -135,3 +135,21 @@ class Normalizer:
 def fit_normalizers(domains: list[DomainData], std_floor: float = 1e-2) -> list[Normalizer]:
     """One normaliser per domain, fitted on that domain's (alignment) states, in domain-id order."""
     return [Normalizer.fit(d.states, std_floor) for d in sorted(domains, key=lambda d: d.domain)]
+
+
+def check_domain_data(data: DomainData, label: str, state_dim: int, action_dim: int,
+                      num_tasks: int) -> None:
+    """Refuse data a model of these sizes cannot train on, naming ``label`` and the bad value."""
+    if data.state_dim != state_dim or data.action_dim != action_dim:
+        raise XRobotError(f"{label}: data has state/action sizes {data.state_dim}/{data.action_dim}, "
+                          f"the model {state_dim}/{action_dim}")
+    if data.tasks.max() >= num_tasks:
+        raise XRobotError(f"{label}: task id {int(data.tasks.max())} out of range; the model has "
+                          f"tasks 0..{num_tasks - 1}")
+    if not (np.isfinite(data.states).all() and np.isfinite(data.actions).all()):
+        raise XRobotError(f"{label}: states or actions contain NaN/inf")
+    worst = float(np.abs(data.actions).max())
+    if worst > 1.0 + 1e-6:
+        # Decoders and action maps end in tanh: an action outside [-1, 1] can only be chased.
+        raise XRobotError(f"{label}: actions must lie in [-1, 1] (the networks end in tanh); "
+                          f"found |a| = {worst:.3g}; clip or rescale them")

@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from xrobot.align.config import AlignConfig
-from xrobot.align.data import DomainData
+from xrobot.align.data import DomainData, check_domain_data
 from xrobot.align.losses import (adversarial_loss, bc_loss, discriminator_accuracy,
                                  discriminator_loss, latent_mmd)
 from xrobot.align.models import LatentPolicyModel
@@ -70,20 +70,7 @@ def _check_data(model: LatentPolicyModel, data: DomainData) -> None:
     d = data.domain
     if not 0 <= d < model.num_domains:
         raise XRobotError(f"data of domain {d} but the model has domains 0..{model.num_domains - 1}")
-    if data.state_dim != model.state_dims[d] or data.action_dim != model.action_dims[d]:
-        raise XRobotError(f"domain {d}: data has state/action sizes {data.state_dim}/"
-                          f"{data.action_dim}, the model {model.state_dims[d]}/"
-                          f"{model.action_dims[d]}")
-    if data.tasks.max() >= model.num_tasks:
-        raise XRobotError(f"domain {d}: task id {int(data.tasks.max())} out of range; the model "
-                          f"has tasks 0..{model.num_tasks - 1}")
-    if not (np.isfinite(data.states).all() and np.isfinite(data.actions).all()):
-        raise XRobotError(f"domain {d}: states or actions contain NaN/inf")
-    worst = float(np.abs(data.actions).max())
-    if worst > 1.0 + 1e-6:
-        # The decoder ends in tanh: an action outside [-1, 1] cannot be reproduced, only chased.
-        raise XRobotError(f"domain {d}: actions must lie in [-1, 1] (decoder output is tanh); "
-                          f"found |a| = {worst:.3g}; clip or rescale them")
+    check_domain_data(data, f"domain {d}", model.state_dims[d], model.action_dims[d], model.num_tasks)
 
 
 def _finish_epoch(history: History, row: dict, progress: Progress | None) -> None:

@@ -81,7 +81,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from xrobot.align.checkpoint import LoadedPolicy, read_payload, restore, write_payload
-from xrobot.align.data import DomainData, Normalizer
+from xrobot.align.data import DomainData, Normalizer, check_domain_data
 from xrobot.align.runtime import resolve_device, seed_everything
 from xrobot.align.sampling import IndexStream, steps_per_epoch
 from xrobot.align.train import frozen
@@ -282,18 +282,7 @@ def _check_data(data: DomainData, role: str, domain: int, state_dim: int, action
                 num_tasks: int) -> None:
     if data.domain != domain:
         raise XRobotError(f"{role} must be domain {domain}, got domain {data.domain}")
-    if data.state_dim != state_dim or data.action_dim != action_dim:
-        raise XRobotError(f"{role}: state/action sizes {data.state_dim}/{data.action_dim}, "
-                          f"expected {state_dim}/{action_dim}")
-    if data.tasks.max() >= num_tasks:
-        raise XRobotError(f"{role}: task id {int(data.tasks.max())} out of range; "
-                          f"num_tasks is {num_tasks}")
-    if not (np.isfinite(data.states).all() and np.isfinite(data.actions).all()):
-        raise XRobotError(f"{role}: states or actions contain NaN/inf")
-    worst = float(np.abs(data.actions).max())
-    if worst > 1.0 + 1e-6:
-        raise XRobotError(f"{role}: actions must lie in [-1, 1] (policy and action map end in "
-                          f"tanh); found |a| = {worst:.3g}; clip or rescale them")
+    check_domain_data(data, role, state_dim, action_dim, num_tasks)
 
 
 def _tensors(device: torch.device, *arrays: np.ndarray) -> list[torch.Tensor]:
