@@ -49,7 +49,7 @@ __all__ = ["METHODS", "MazeTransferConfig", "run_maze_transfer", "evaluate_polic
            "evaluate_maze_run", "alignment_score", "latent_picture", "summary_rows", "summary_text",
            "eval_seed"]
 
-METHODS = ("ours", "ours-s")
+METHODS = ("ours", "ours-s", "gama")
 SOURCE, TARGET = 0, 1  # domain ids
 
 
@@ -62,7 +62,8 @@ class MazeTransferConfig:
     maze: str = "umaze"
     """umaze or medium."""
     method: str = "ours"
-    """``ours`` (decoder sees the latent action) or ``ours-s`` (decoder also sees the state)."""
+    """``ours`` (decoder sees the latent action), ``ours-s`` (decoder also sees the state) or
+    ``gama`` (the GAMA baseline, :mod:`xrobot.baselines.gama`: direct state/action maps)."""
     target_goal: int | str | None = None
     """Goal id or cell 'i,j' to transfer; default the maze's first of DEFAULT_TARGET_GOALS."""
     lam: float = 0.5
@@ -145,9 +146,11 @@ class MazeTransferConfig:
         return [k for k in range(num_tasks(self.maze)) if k != self.target_goal]
 
     def align_config(self, lam: float | None = None):
+        """The run's model/training config: xrobot.align's, or GAMA's for ``gama``."""
         from xrobot.align import AlignConfig
 
-        overrides = dict(method=self.method, lam=self.lam if lam is None else lam, seed=self.seed,
+        overrides = dict(method="ours" if self.method == "gama" else self.method,
+                         lam=self.lam if lam is None else lam, seed=self.seed,
                          device=self.device, task_conditioned_disc=self.task_conditioned_disc,
                          max_steps_per_epoch=self.max_steps_per_epoch)
         if self.align_epochs is not None:
@@ -160,7 +163,30 @@ class MazeTransferConfig:
             overrides["batch_size"] = self.batch_size
         if self.width is not None:
             overrides["hidden"] = overrides["latent_dim"] = self.width
-        return AlignConfig.preset(self.preset or get_setting(self.setting).preset, **overrides).validate()
+        acfg = AlignConfig.preset(self.preset or get_setting(self.setting).preset, **overrides).validate()
+        return self._gama_config(acfg) if self.method == "gama" else acfg
+
+    def _gama_config(self, acfg):
+        """GAMA with the same budget and policy capacity as the method on this setting.
+
+        The source policy copies the preset's common policy (layers, width, activation) and every
+        phase gets the preset's epoch counts, so ``ours`` and ``gama`` differ in how they transfer,
+        not in capacity or training length. Learning rate and batch size stay GAMA's (App. C.4: lr
+        1e-4) unless ``--lr`` / ``--batch-size`` are given; maps, discriminator and dynamics model
+        keep dail's sizes (xrobot.baselines.gama)."""
+        from xrobot.baselines import GamaConfig
+
+        over = dict(lam=acfg.lam, seed=acfg.seed, device=acfg.device,
+                    task_conditioned_disc=acfg.task_conditioned_disc,
+                    max_steps_per_epoch=acfg.max_steps_per_epoch,
+                    dynamics_epochs=acfg.align_epochs, policy_epochs=acfg.align_epochs,
+                    align_epochs=acfg.align_epochs, adapt_epochs=acfg.adapt_epochs,
+                    policy_hidden=(acfg.hidden,) * acfg.policy_layers, policy_activation=acfg.activation)
+        if self.lr is not None:
+            over["lr"] = self.lr
+        if self.batch_size is not None:
+            over["batch_size"] = self.batch_size
+        return GamaConfig(**over).validate()
 
 
 # ---- data ---------------------------------------------------------------------------------------
@@ -302,13 +328,13 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
                       progress: bool = True, write: bool = True, device: str = "cpu") -> dict:
     """Evaluate a maze run's checkpoint on ``domain`` (default its target) and ``goal`` (default
     its target goal) from the run directory alone."""
-    from xrobot.align import load_checkpoint
+    from xrobot.baselines import load_policy
 
     run = RunDir(run_dir)
     if not run.checkpoint.exists():
         status = run.read_status().get("state", "no status.json")
         raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
-    policy = load_checkpoint(run.checkpoint, device=device)
+    policy = load_policy(run.checkpoint, device=device)
     meta = policy.meta
     if meta.get("kind") != "maze":
         raise XRobotError(f"{str(run.path)!r} is not a maze run (use `xrobot evaluate`)")
@@ -476,16 +502,20 @@ def _run(cfg: MazeTransferConfig) -> dict:
         n_tasks = num_tasks(cfg.maze)
         normalizers = fit_normalizers([src_proxy, tgt_proxy])
         data = [normalizers[SOURCE].apply(src_proxy), normalizers[TARGET].apply(tgt_proxy)]
-        model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
-                                  [src_proxy.action_dim, tgt_proxy.action_dim], n_tasks, acfg)
-        t = time.time()
-        hist = align(model, data, acfg, progress=epoch_progress("align", cfg.progress))
-        done("align", t, history=hist)
+        src_target_n = normalizers[SOURCE].apply(src_target)
+        if cfg.method == "gama":
+            model, save, loaded_cls = _train_gama(cfg, acfg, data, src_target_n, n_tasks, done)
+        else:
+            model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
+                                      [src_proxy.action_dim, tgt_proxy.action_dim], n_tasks, acfg)
+            t = time.time()
+            hist = align(model, data, acfg, progress=epoch_progress("align", cfg.progress))
+            done("align", t, history=hist)
 
-        t = time.time()
-        hist = adapt(model, normalizers[SOURCE].apply(src_target), acfg,
-                     progress=epoch_progress("adapt", cfg.progress))
-        done("adapt", t, history=hist)
+            t = time.time()
+            hist = adapt(model, src_target_n, acfg, progress=epoch_progress("adapt", cfg.progress))
+            done("adapt", t, history=hist)
+            save, loaded_cls = save_checkpoint, LoadedPolicy
 
         meta = {"kind": "maze", "xrobot_version": __version__, "setting": s.key, "maze": cfg.maze,
                 "method": cfg.method, "source": s.source, "target": s.target,
@@ -495,12 +525,12 @@ def _run(cfg: MazeTransferConfig) -> dict:
                 "state_layouts": {s.source: layouts["source"].to_json(), s.target: layouts["target"].to_json()},
                 "env_args": {d: env_args(cfg.maze, d) for d in (s.source, s.target)},
                 "transfer_config": asdict(cfg)}
-        save_checkpoint(run.checkpoint, model, acfg, normalizers, meta)
+        save(run.checkpoint, model, acfg, normalizers, meta)
         phases.append("checkpoint")
         run.set_status("running", phases=phases)
 
         t = time.time()
-        policy = LoadedPolicy(model, acfg, normalizers, meta, device=device)
+        policy = loaded_cls(model, acfg, normalizers, meta, device=device)
         label = f"{s.key} {cfg.method} "
         result = evaluate_policy_on(lambda o: policy.act(o, domain=TARGET, task=cfg.target_goal), cfg.maze,
                                     s.target, cfg.target_goal, cfg.episodes, cfg.seed, cfg.video,
@@ -516,7 +546,7 @@ def _run(cfg: MazeTransferConfig) -> dict:
         done("evaluate", t)
 
         twin = None
-        if cfg.compare_no_adv and (cfg.score or cfg.picture):
+        if cfg.compare_no_adv and (cfg.score or cfg.picture) and cfg.method != "gama":
             t = time.time()
             acfg0 = cfg.align_config(lam=0.0)
             seed_everything(acfg0.seed)
@@ -534,7 +564,9 @@ def _run(cfg: MazeTransferConfig) -> dict:
             done("alignment_score", t)
         if cfg.picture:
             t = time.time()
-            models = [(f"with adversarial term (lam={cfg.lam:g})", model)]
+            title = (f"GAMA: source states and f(target states) (lam={cfg.lam:g})" if cfg.method == "gama"
+                     else f"with adversarial term (lam={cfg.lam:g})")
+            models = [(title, model)]
             if twin is not None:
                 models.insert(0, ("without adversarial term (lam=0)", twin))
             svg, info = latent_picture(models, normalizers, s.key, scoring_states, tgt_proxy.states,
@@ -555,13 +587,28 @@ def _run(cfg: MazeTransferConfig) -> dict:
         raise
 
 
+def _train_gama(cfg: MazeTransferConfig, gcfg, data, src_target_n, n_tasks: int, done):
+    """The GAMA baseline's four phases (dynamics, source policy, maps, adaptation); as
+    xrobot.transfer's, with the pretraining phases recorded beside the alignment."""
+    from xrobot.baselines import LoadedGama, per_phase_progress, save_gama, train_gama
+
+    t = time.time()
+    model, hist = train_gama(*data, src_target_n, num_tasks=n_tasks, cfg=gcfg,
+                             progress=per_phase_progress(lambda p: epoch_progress(f"gama {p}", cfg.progress)))
+    adapt_s = float(sum(hist["adapt"].get("wall_s", [])))
+    done("align", t + adapt_s, history=hist["align"],
+         pretraining={k: hist[k] for k in ("dynamics", "policy") if k in hist})
+    done("adapt", time.time() - adapt_s, history=hist["adapt"])
+    return model, save_gama, LoadedGama
+
+
 # ---- metrics and report --------------------------------------------------------------------------
 def _charts(metrics: dict) -> list[tuple[str, dict]]:
     out = []
     ph = metrics.get("phases", {})
     al, ad, al0 = (ph.get(k, {}).get("history", {}) for k in ("align", "adapt", "align_no_adv"))
     if al:
-        out.append(("alignment: losses", {k: al[k] for k in ("bc_loss", "adv_loss", "disc_loss") if k in al}))
+        out.append(("alignment: losses", {k: al[k] for k in ("bc_loss", "adv_loss", "gen_loss", "disc_loss") if k in al}))
         acc = {"disc_accuracy": al.get("disc_accuracy", [])}
         if al0:
             acc["disc_accuracy (lam=0 twin)"] = al0.get("disc_accuracy", [])

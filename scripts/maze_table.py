@@ -40,14 +40,14 @@ PAPER_T1 = {
     ("OA", "umaze"): {"ours": (4.50, 1.75), "ours-s": (1.72, 0.73), "gama": (0.11, 0.03)},
     ("OA", "medium"): {"ours": (2.26, 1.89), "ours-s": (2.88, 0.57), "gama": (0.10, 0.05)},
 }
-METHODS = ("ours", "ours-s")
+METHODS = ("ours", "ours-s", "gama")
 
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--settings", default="O,OA,D")
     p.add_argument("--mazes", default="umaze,medium")
-    p.add_argument("--methods", default="ours,ours-s")
+    p.add_argument("--methods", default="ours,ours-s,gama")
     p.add_argument("--goals", type=int, default=1, help="how many of the 3 fixed target goals per maze")
     p.add_argument("--seeds", default="0", help="comma-separated training seeds")
     p.add_argument("--scale", default="small", help="data scale (maze.collect.SCALES)")

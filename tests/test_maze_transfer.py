@@ -68,9 +68,44 @@ def test_target_domain_never_sees_target_goal(tiny_run):
         assert f.count_by_task()[4] == 2
 
 
+def test_gama_run_directory_and_reevaluation(tmp_path):
+    """GAMA goes through the same command, run directory, report and re-evaluation as the method;
+    its alignment score is that of the state map f (GamaModel.encode)."""
+    from xrobot.baselines import GAMA_KIND, load_policy
+
+    root = tmp_path
+    cfg = MazeTransferConfig(setting="O", maze="umaze", method="gama", target_goal=4, demos=2, seed=0,
+                             episodes=2, source_episodes=1, video=1, out=str(root / "run"),
+                             data_dir=str(root / "data"), device="cpu", align_epochs=1, adapt_epochs=1,
+                             max_steps_per_epoch=2, compare_no_adv=True, score_steps=20, embedding="pca",
+                             threads=1, progress=False)
+    m = run_maze_transfer(cfg)
+    run = root / "run"
+    assert json.loads((run / "status.json").read_text())["state"] == "complete"
+    assert json.loads((run / "config.json").read_text())["align"]["map_hidden"] == [200, 200]
+    assert set(m["phases"]) >= {"data", "align", "adapt", "evaluate", "alignment_score", "latent_picture"}
+    assert "align_no_adv" not in m["phases"]  # the lam=0 twin is the method's picture, not GAMA's
+    assert set(m["phases"]["align"]["pretraining"]) == {"dynamics", "policy"}
+    assert m["evaluation"]["num_episodes"] == 2 and np.isfinite(m["alignment"]["alignment_mse"])
+    assert len(list((run / "videos").glob("*.mp4"))) == 1
+    assert "gen_loss" in (run / "report.html").read_text()
+    policy = load_policy(run / "checkpoint.pt")
+    assert policy.kind == GAMA_KIND and policy.meta["method"] == "gama"
+    res = evaluate_maze_run(run, episodes=1, progress=False)
+    assert res["domain"] == "point-swap" and res["num_episodes"] == 1
+
+
+def test_gama_config_matches_the_method_budget():
+    acfg = MazeTransferConfig(setting="D", maze="umaze", method="ours", align_epochs=7).validate().align_config()
+    g = MazeTransferConfig(setting="D", maze="umaze", method="gama", align_epochs=7).validate().align_config()
+    assert g.policy_hidden == (acfg.hidden,) * acfg.policy_layers and g.policy_activation == "mish"
+    assert g.align_epochs == g.dynamics_epochs == g.policy_epochs == 7 and g.adapt_epochs == acfg.adapt_epochs
+    assert g.lr == 1e-4  # GAMA's own (App. C.4), not the Maze-D preset's 2e-4
+
+
 def test_bad_input_names_value_and_choices(capsys, tmp_path):
-    with pytest.raises(XRobotError, match=r"unknown method 'gama'; valid choices: ours, ours-s"):
-        MazeTransferConfig(method="gama").validate()
+    with pytest.raises(XRobotError, match=r"unknown method 'dail'; valid choices: ours, ours-s, gama"):
+        MazeTransferConfig(method="dail").validate()
     with pytest.raises(XRobotError, match=r"unknown setting 'Q'"):
         MazeTransferConfig(setting="Q").validate()
     with pytest.raises(XRobotError, match=r"free cell of maze 'medium' \(3, 1\)"):
@@ -89,11 +124,17 @@ def test_tsne_separates_clusters():
 
     rng = np.random.default_rng(0)
     x = np.concatenate([rng.normal(0, 1, (30, 8)), rng.normal(8, 1, (30, 8))])
-    y = tsne(x, iters=400)
+    # the default schedule (750 iterations): at 400 the clusters are not yet contracted, and
+    # whether one border point's nearest neighbour flips depends on the BLAS build
+    y = tsne(x)
     d = np.linalg.norm(y[:, None] - y[None], axis=2)
     np.fill_diagonal(d, np.inf)
     assert (d.argmin(1) // 30 == np.arange(60) // 30).all()  # nearest neighbours stay in their cluster
     assert d[:30, 30:].min() > np.median(d[:30, :30][np.isfinite(d[:30, :30])]) / 4
+    centres = y[:30].mean(0), y[30:].mean(0)
+    radius = np.mean([np.linalg.norm(y[:30] - centres[0], axis=1).mean(),
+                      np.linalg.norm(y[30:] - centres[1], axis=1).mean()])
+    assert np.linalg.norm(centres[0] - centres[1]) > 4 * radius
     svg = svg_scatter([{"title": "t", "groups": [("a", "#f00", y[:30]), ("b", "#00f", y[30:])],
                         "pairs": [(0, 30)]}])
     assert svg.count("<circle") == 60 and svg.count("<line") == 1

@@ -413,6 +413,17 @@ class GamaModel(nn.Module):
         """Zero-shot target policy ``g(pi_x(f(s_y), k))``."""
         return self.g(self.policy(self.f(s_y), k))
 
+    def encode(self, s: torch.Tensor, d: int) -> torch.Tensor:
+        """State of domain ``d`` in GAMA's shared space, the (normalised) source state space:
+        ``s`` itself for the source, ``f(s)`` for the target. The same signature as
+        :meth:`xrobot.align.LatentPolicyModel.encode`, so alignment scores and latent pictures
+        measure both methods alike (for GAMA the score is then that of ``f``, a direct map)."""
+        if d == SOURCE:
+            return s
+        if d == TARGET:
+            return self.f(s)
+        raise bad_choice("domain", d, (SOURCE, TARGET))
+
     def forward(self, s: torch.Tensor, d: int, k: int | torch.Tensor) -> torch.Tensor:
         """Action for state ``s`` of domain ``d`` (0: ``pi_x(s)``; 1: ``g(pi_x(f(s)))``) in task k."""
         if d == SOURCE:
