@@ -20,6 +20,7 @@ import csv
 import json
 import multiprocessing as mp
 import os
+import re
 import sys
 import time
 from dataclasses import fields
@@ -31,6 +32,21 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 PAPER_TABLE7 = {"ours": (0.00, 0.00), "ours-s:lam=0": (0.61, 0.33), "ours-s:lam=0.5": (0.86, 0.22),
                 "gama": (0.18, None)}
+
+#: ``--table NAME``: the variants of one of the paper's tables (or of this package's comparisons),
+#: on the robot case. The paper's Tables 3-5 and Figs. 9-11 are maze experiments; here the same
+#: ablations run through ``xrobot transfer`` options on Sawyer -> UR5e.
+TABLES = {
+    "table7": ["ours", "ours-s:lam=0", "ours-s:lam=0.5", "gama"],
+    "lambda": [f"ours-s:lam={lam}" for lam in ("0", "0.1", "0.5", "2", "10")],       # Table 3
+    "bc": ["ours-s", "ours-s:use_bc=false"],                                          # Table 4
+    "task-conditioning": ["ours-s", "ours-s:task_conditioned_disc=false",
+                          "gama", "gama:task_conditioned_disc=false"],                # Table 5
+    "align-loss": ["ours-s", 'ours-s:align_loss="mmd"', "ours", 'ours:align_loss="mmd"'],
+    "proxy-tasks": ["ours-s", "ours-s:proxy_tasks_used=[1,3,5,7]",
+                    "ours-s:proxy_tasks_used=[1,7]"],  # Fig. 9-10; mid-edge tasks: no target task 0/4/8
+    "demos": ["ours-s:demos=600", "ours-s:demos=300", "ours-s:demos=100"],            # Fig. 11
+}
 
 
 def parse_ints(spec: str) -> list[int]:
@@ -47,7 +63,8 @@ def parse_variant(text: str) -> dict:
     method, _, rest = text.partition(":")
     kw: dict = {"method": method}
     names = {f.name: f.type for f in fields(TransferConfig)}
-    for item in filter(None, rest.split(",")):
+    # split at commas that start a new "key=", so list values such as [1,3,5,7] stay whole
+    for item in filter(None, re.split(r",(?=[A-Za-z_]+=)", rest)):
         key, _, value = item.partition("=")
         if key not in names:
             raise SystemExit(f"unknown field {key!r} in variant {text!r}; valid: {', '.join(names)}")
@@ -66,17 +83,21 @@ def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
     if run.read_status().get("state") == "complete" and run.metrics.exists():
         return json.loads(run.metrics.read_text())
     kw = parse_variant(variant)
-    cfg = TransferConfig(src=args["src"], tgt=args["tgt"], target_task=task, seed=seed, out=str(out),
-                         demos=args["demos"], episodes=args["episodes"], video=args["video"],
-                         device=args["device"], data_dir=args["data_dir"], progress=False,
-                         align_epochs=args["align_epochs"], adapt_epochs=args["adapt_epochs"],
-                         max_steps_per_epoch=args["max_steps"], **kw)
+    base = dict(src=args["src"], tgt=args["tgt"], target_task=task, seed=seed, out=str(out),
+                demos=args["demos"], episodes=args["episodes"], video=args["video"],
+                device=args["device"], data_dir=args["data_dir"], progress=False,
+                align_epochs=args["align_epochs"], adapt_epochs=args["adapt_epochs"],
+                max_steps_per_epoch=args["max_steps"])
+    cfg = TransferConfig(**{**base, **kw})  # a variant's fields (e.g. demos=100) win
     return run_transfer(cfg)
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--variants", nargs="+", default=["ours", "ours-s:lam=0", "ours-s:lam=0.5"])
+    p.add_argument("--table", choices=sorted(TABLES), default=None,
+                   help="run the variants of this table (overrides --variants): " +
+                        "; ".join(f"{k}: {' '.join(v)}" for k, v in TABLES.items()))
+    p.add_argument("--variants", nargs="+", default=TABLES["table7"])
     p.add_argument("--seeds", default="0-2")
     p.add_argument("--target-tasks", default="0,4,8")
     p.add_argument("--src", default="Sawyer")
@@ -93,6 +114,10 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads per cell")
     p.add_argument("--out", default="runs/table7")
     a = p.parse_args()
+    if a.table:
+        a.variants = TABLES[a.table]
+    for v in a.variants:
+        parse_variant(v)  # a typo fails here, before any cell starts
     seeds, tasks = parse_ints(a.seeds), parse_ints(a.target_tasks)
     args = {k: getattr(a, k) for k in ("src", "tgt", "demos", "episodes", "video", "device", "data_dir",
                                        "align_epochs", "adapt_epochs", "threads", "out")}
@@ -125,13 +150,21 @@ def main() -> None:
                         round(ph["align"]["seconds"], 1), round(ph["adapt"]["seconds"], 1)])
     lines = [f"Sawyer -> UR5e zero-shot success ({len(seeds)} seeds x target tasks {tasks}, "
              f"{a.demos} demos/task, {a.episodes} episodes/cell; wall {wall / 60:.1f} min)", "",
-             "| variant | success (mean +- std) | cells | paper |", "|---|---|---|---|"]
+             "| variant | success (mean +- std) | cells | per cell (seed/task: rate) | unstable episodes "
+             "| align s/cell | paper |", "|---|---|---|---|---|---|---|"]
     for v in a.variants:
-        srs = [m["success_rate"] for (vv, _, _), m in results.items() if vv == v]
-        paper = PAPER_TABLE7.get(v)
+        mine = sorted(((s, k), m) for (vv, s, k), m in results.items() if vv == v)
+        srs = [m["success_rate"] for _, m in mine]
+        paper = PAPER_TABLE7.get(v) if a.table in (None, "table7") else None
         ptxt = "" if paper is None else (f"{paper[0]:.2f}" + (f" +- {paper[1]:.2f}" if paper[1] is not None else ""))
-        lines.append(f"| {v} | {np.mean(srs):.2f} +- {np.std(srs):.2f} | {len(srs)} | {ptxt} |" if srs
-                     else f"| {v} | - | 0 | {ptxt} |")
+        if not srs:
+            lines.append(f"| {v} | - | 0 | | | | {ptxt} |")
+            continue
+        per = " ".join(f"{s}/{k}: {m['success_rate']:.2f}" for (s, k), m in mine)
+        unstable = sum(m["evaluation"]["num_unstable"] for _, m in mine)
+        align_s = np.mean([m["phases"]["align"]["seconds"] for _, m in mine])
+        lines.append(f"| {v} | {np.mean(srs):.2f} +- {np.std(srs):.2f} | {len(srs)} | {per} | {unstable} "
+                     f"| {align_s:.0f} | {ptxt} |")
         rows.append((v, srs))
     text = "\n".join(lines)
     (out / "table.md").write_text(text + "\n")

@@ -1,0 +1,39 @@
+"""The table scripts' variant grammar: every preset table parses into valid TransferConfig fields."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from xrobot.transfer import TransferConfig
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_variants_parse_lists_booleans_and_strings():
+    table = _load("transfer_table")
+    assert table.parse_variant("ours-s") == {"method": "ours-s"}
+    assert table.parse_variant('ours-s:lam=2,align_loss="mmd",use_bc=false') == {
+        "method": "ours-s", "lam": 2, "align_loss": "mmd", "use_bc": False}
+    assert table.parse_variant("ours-s:proxy_tasks_used=[1,3,5,7],lam=0.1") == {
+        "method": "ours-s", "proxy_tasks_used": [1, 3, 5, 7], "lam": 0.1}
+    with pytest.raises(SystemExit, match="unknown field 'lamda'"):
+        table.parse_variant("ours-s:lamda=1")
+
+
+@pytest.mark.parametrize("name", ["table7", "lambda", "bc", "task-conditioning", "align-loss",
+                                  "proxy-tasks", "demos"])
+def test_every_preset_table_is_a_valid_config_for_the_paper_target_tasks(name):
+    table = _load("transfer_table")
+    for variant in table.TABLES[name]:
+        for task in (0, 4, 8):
+            TransferConfig(target_task=task, **table.parse_variant(variant)).validate()
