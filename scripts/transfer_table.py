@@ -85,7 +85,7 @@ def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
     kw = parse_variant(variant)
     base = dict(src=args["src"], tgt=args["tgt"], target_task=task, seed=seed, out=str(out),
                 demos=args["demos"], episodes=args["episodes"], video=args["video"],
-                device=args["device"], data_dir=args["data_dir"], progress=False,
+                source_episodes=args["source_episodes"], device=args["device"], data_dir=args["data_dir"], progress=False,
                 align_epochs=args["align_epochs"], adapt_epochs=args["adapt_epochs"],
                 max_steps_per_epoch=args["max_steps"])
     cfg = TransferConfig(**{**base, **kw})  # a variant's fields (e.g. demos=100) win
@@ -105,6 +105,8 @@ def main() -> None:
     p.add_argument("--demos", type=int, default=600)
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--video", type=int, default=2, help="videos per cell (default 2)")
+    p.add_argument("--source-episodes", type=int, default=20,
+                   help="reference episodes on the source robot per cell (default 20; 0 skips)")
     p.add_argument("--align-epochs", type=int, default=None)
     p.add_argument("--adapt-epochs", type=int, default=None)
     p.add_argument("--max-steps", type=int, default=None, help="cap gradient steps per epoch")
@@ -119,7 +121,8 @@ def main() -> None:
     for v in a.variants:
         parse_variant(v)  # a typo fails here, before any cell starts
     seeds, tasks = parse_ints(a.seeds), parse_ints(a.target_tasks)
-    args = {k: getattr(a, k) for k in ("src", "tgt", "demos", "episodes", "video", "device", "data_dir",
+    args = {k: getattr(a, k) for k in ("src", "tgt", "demos", "episodes", "video", "source_episodes",
+                                       "device", "data_dir",
                                        "align_epochs", "adapt_epochs", "threads", "out")}
     args["max_steps"] = a.max_steps
     cells = [(v, s, k) for v in a.variants for s in seeds for k in tasks]
@@ -143,28 +146,31 @@ def main() -> None:
     rows = []
     with open(out / "cells.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["variant", "seed", "target_task", "success_rate", "num_unstable", "align_s", "adapt_s"])
+        w.writerow(["variant", "seed", "target_task", "success_rate", "num_unstable", "source_success_rate",
+                    "align_s", "adapt_s"])
         for (v, s, k), m in sorted(results.items()):
             ph = m["phases"]
-            w.writerow([v, s, k, m["success_rate"], m["evaluation"]["num_unstable"],
+            w.writerow([v, s, k, m["success_rate"], m["evaluation"]["num_unstable"], m.get("source_success_rate", ""),
                         round(ph["align"]["seconds"], 1), round(ph["adapt"]["seconds"], 1)])
     lines = [f"Sawyer -> UR5e zero-shot success ({len(seeds)} seeds x target tasks {tasks}, "
              f"{a.demos} demos/task, {a.episodes} episodes/cell; wall {wall / 60:.1f} min)", "",
              "| variant | success (mean +- std) | cells | per cell (seed/task: rate) | unstable episodes "
-             "| align s/cell | paper |", "|---|---|---|---|---|---|---|"]
+             "| source robot success | align s/cell | paper |", "|---|---|---|---|---|---|---|---|"]
     for v in a.variants:
         mine = sorted(((s, k), m) for (vv, s, k), m in results.items() if vv == v)
         srs = [m["success_rate"] for _, m in mine]
         paper = PAPER_TABLE7.get(v) if a.table in (None, "table7") else None
         ptxt = "" if paper is None else (f"{paper[0]:.2f}" + (f" +- {paper[1]:.2f}" if paper[1] is not None else ""))
         if not srs:
-            lines.append(f"| {v} | - | 0 | | | | {ptxt} |")
+            lines.append(f"| {v} | - | 0 | | | | | {ptxt} |")
             continue
         per = " ".join(f"{s}/{k}: {m['success_rate']:.2f}" for (s, k), m in mine)
         unstable = sum(m["evaluation"]["num_unstable"] for _, m in mine)
         align_s = np.mean([m["phases"]["align"]["seconds"] for _, m in mine])
+        src = [m["source_success_rate"] for _, m in mine if "source_success_rate" in m]
+        src_txt = f"{np.mean(src):.2f} +- {np.std(src):.2f}" if src else "-"
         lines.append(f"| {v} | {np.mean(srs):.2f} +- {np.std(srs):.2f} | {len(srs)} | {per} | {unstable} "
-                     f"| {align_s:.0f} | {ptxt} |")
+                     f"| {src_txt} | {align_s:.0f} | {ptxt} |")
         rows.append((v, srs))
     text = "\n".join(lines)
     (out / "table.md").write_text(text + "\n")

@@ -112,7 +112,7 @@ def test_demo_file_of_other_controller_is_refused(tiny_run, tmp_path):
         run_transfer(TransferConfig(data_dir=str(data), out=str(tmp_path / "r"), **TINY))
 
 
-@pytest.mark.parametrize("kwargs", [{"method": "gama"},
+@pytest.mark.parametrize("kwargs", [{"method": "gama", "source_episodes": 1},
                                     {"align_loss": "mmd", "use_bc": False, "proxy_tasks_used": [0, 8]}])
 def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
     """GAMA and the MMD / no-BC / fewer-proxy-task variants write the same run directory."""
@@ -126,5 +126,9 @@ def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
     assert metrics["phases"]["align"]["history"]["samples_per_s"]
     if "proxy_tasks_used" in kwargs:
         assert metrics["phases"]["data"]["samples"]["tgt_proxy"] < 2 * 3 * 150
+    if kwargs.get("source_episodes"):  # the reference evaluation on the source robot
+        assert metrics["source_evaluation"]["robot"] == "Sawyer"
+        assert metrics["source_evaluation"]["num_episodes"] == 1
+        assert "success on the source robot (Sawyer)" in run.report.read_text()
     res = evaluate_run(run.path, robot="UR5e", episodes=1, video=0, progress=False)
     assert len(res.episodes) == 1

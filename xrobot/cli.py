@@ -69,6 +69,8 @@ def _add_transfer(sub) -> None:
     p.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default 50)")
     p.add_argument("--video", type=int, default=None, metavar="N", help="videos of the first N episodes (default all)")
     p.add_argument("--no-video", action="store_true", help="record no video")
+    p.add_argument("--source-episodes", type=int, default=0, metavar="N",
+                   help="also evaluate on the source robot for N episodes, as a reference (default 0)")
     p.add_argument("--out", default=None, help="run directory (default runs/<name>)")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda")
     p.add_argument("--controller", default="osc", help="osc or joint")
@@ -102,7 +104,7 @@ def _cmd_transfer(args) -> int:
                          controller=args.controller, data_dir=args.data_dir, workers=args.workers,
                          preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
                          threads=args.threads, align_loss=args.align_loss, use_bc=not args.no_bc,
-                         proxy_tasks_used=args.proxy_tasks,
+                         proxy_tasks_used=args.proxy_tasks, source_episodes=args.source_episodes,
                          progress=not args.no_progress, **base)
     if args.quick and args.out is None:  # keep quick runs apart from full runs of the same name
         cfg.validate()

@@ -60,6 +60,10 @@ class TransferConfig:
     """Zero-shot evaluation episodes on the target robot."""
     video: int | None = None
     """Record the first N evaluation episodes; None records all."""
+    source_episodes: int = 0
+    """Also evaluate the adapted policy on the *source* robot's target task for this many
+    episodes (no video): a reference that tells behavioural-cloning quality apart from transfer
+    quality (a policy that fails on the source cannot succeed zero-shot). 0 skips it."""
     out: str | None = None
     """Run directory; default ``runs/<src>-<tgt>_<method>_lam<lam>_task<k>_seed<s>``."""
     device: str = "auto"
@@ -103,6 +107,8 @@ class TransferConfig:
         for name in ("demos", "episodes", "workers", "threads"):
             if getattr(self, name) < 1:
                 raise XRobotError(f"--{name} must be >= 1, got {getattr(self, name)}")
+        if self.source_episodes < 0:
+            raise XRobotError(f"--source-episodes must be >= 0, got {self.source_episodes}")
         if self.align_loss not in ALIGN_LOSSES:
             raise bad_choice("align loss", self.align_loss, ALIGN_LOSSES)
         if self.proxy_tasks_used is not None:
@@ -256,6 +262,13 @@ def run_transfer(cfg: TransferConfig) -> dict:
         metrics["phases"]["evaluate"] = {"seconds": time.time() - t}
         metrics["evaluation"] = result.to_dict()
         metrics["success_rate"] = result.success_rate
+        if cfg.source_episodes:
+            src_res = evaluate_run(run.path, robot=cfg.src, task=cfg.target_task,
+                                   episodes=cfg.source_episodes, video=0, seed=cfg.seed,
+                                   progress=cfg.progress, write=False)
+            metrics["source_evaluation"] = {k: v for k, v in src_res.to_dict().items() if k != "episodes"}
+            metrics["source_success_rate"] = src_res.success_rate
+        metrics["phases"]["evaluate"] = {"seconds": time.time() - t}
         phases.append("evaluate")
         _write_metrics_and_report(run, metrics, cfg, acfg)
         run.set_status("complete", phases=phases)
@@ -360,6 +373,10 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
         rows.append(("zero-shot success rate", f"{ev['success_rate']:.3f} "
                      f"({sum(e['success'] for e in ev['episodes'])}/{ev['num_episodes'] - ev['num_unstable']} stable episodes)"))
         rows.append(("unstable episodes", ev["num_unstable"]))
+    if "source_success_rate" in metrics:
+        se = metrics["source_evaluation"]
+        rows.append((f"success on the source robot ({cfg.get('src')})",
+                     f"{se['success_rate']:.3f} ({se['num_episodes']} episodes, {se['num_unstable']} unstable)"))
     al = ph.get("align", {}).get("history", {})
     if al.get("disc_accuracy"):
         rows.append(("final discriminator accuracy", f"{al['disc_accuracy'][-1]:.3f}"))
