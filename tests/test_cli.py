@@ -39,3 +39,12 @@ def test_quick_transfer_defaults_and_run_dir(monkeypatch):
     cfg = seen["cfg"]
     assert cfg.demos == cli.QUICK["demos"] and cfg.episodes == cli.QUICK["episodes"]
     assert cfg.out.endswith("quick_Sawyer-UR5e_ours-s_lam0.5_task4_seed0")
+
+
+def test_bad_training_options_fail_before_anything_is_written(tmp_path):
+    out = tmp_path / "run"
+    r = _run("transfer", "--lr", "-1", "--out", str(out), "--data-dir", str(tmp_path / "data"))
+    assert r.returncode == 2 and "lr must be > 0, got -1" in r.stderr
+    r = _run("transfer", "--source-episodes", "-2", "--out", str(out), "--data-dir", str(tmp_path / "data"))
+    assert r.returncode == 2 and "--source-episodes must be >= 0, got -2" in r.stderr
+    assert not out.exists() and not (tmp_path / "data").exists()

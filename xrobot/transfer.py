@@ -80,6 +80,8 @@ class TransferConfig:
     """Override the preset's adaptation epochs."""
     max_steps_per_epoch: int | None = None
     """Cap on gradient steps per epoch (quick runs)."""
+    lr: float | None = None
+    """Override the preset's learning rate (every optimiser; GAMA's too)."""
     task_conditioned_disc: bool = True
     """Condition the discriminator (or the MMD) on the task id (paper B.3)."""
     align_loss: str = "adversarial"
@@ -139,6 +141,8 @@ class TransferConfig:
             out["align_epochs"] = self.align_epochs
         if self.adapt_epochs is not None:
             out["adapt_epochs"] = self.adapt_epochs
+        if self.lr is not None:
+            out["lr"] = self.lr
         return out
 
     def align_config(self):
