@@ -35,9 +35,13 @@ ankle_3``.
 
 from __future__ import annotations
 
+import functools
+import json
+from pathlib import Path
+
 import numpy as np
 
-__all__ = ["OBS_DIM", "ACTION_DIM", "JOINT_SIGN", "rotate_qpos", "rotate_qvel", "rotate_obs",
+__all__ = ["OBS_DIM", "ACTION_DIM", "JOINT_SIGN", "DIRECTIONS", "AntWalkEnv", "AntWalker", "ant_xml_path", "rotate_qpos", "rotate_qvel", "rotate_obs",
            "rotate_action", "quarter_turns_to"]
 
 OBS_DIM = 27
@@ -109,10 +113,27 @@ def rotate_qvel(qvel: np.ndarray, k: int) -> np.ndarray:
 
 
 def rotate_obs(obs: np.ndarray, k: int) -> np.ndarray:
-    """An AntMaze observation ``[..., 27]`` (qpos[2:] + qvel) as seen after ``k`` quarter turns."""
+    """An AntMaze observation ``[..., 27]`` (qpos[2:] + qvel) as seen after ``k`` quarter turns.
+
+    Every part of the map is linear (the conjugation ``r q r^-1`` too), so it is one cached
+    27 x 27 signed permutation: a matmul per call, which matters in an RL loop."""
     obs = np.asarray(obs, dtype=np.float64)
     if obs.shape[-1] != OBS_DIM:
         raise ValueError(f"ant observations have {OBS_DIM} components, got {obs.shape[-1]}")
+    return obs @ _obs_matrix(_turns(k)).T
+
+
+@functools.lru_cache(maxsize=4)
+def _obs_matrix(k: int) -> np.ndarray:
+    return np.stack([_rotate_obs_explicit(e, k) for e in np.eye(OBS_DIM)], axis=1)
+
+
+@functools.lru_cache(maxsize=4)
+def _action_matrix(k: int) -> np.ndarray:
+    return np.stack([_rotate_action_explicit(e, k) for e in np.eye(ACTION_DIM)], axis=1)
+
+
+def _rotate_obs_explicit(obs: np.ndarray, k: int) -> np.ndarray:
     out = np.empty_like(obs)
     out[..., 0] = obs[..., 0]
     out[..., 1:5] = _rotate_quat(obs[..., 1:5], k)
@@ -126,6 +147,10 @@ def rotate_action(action: np.ndarray, k: int) -> np.ndarray:
     action = np.asarray(action, dtype=np.float64)
     if action.shape[-1] != ACTION_DIM:
         raise ValueError(f"ant actions have {ACTION_DIM} components, got {action.shape[-1]}")
+    return action @ _action_matrix(_turns(k)).T
+
+
+def _rotate_action_explicit(action: np.ndarray, k: int) -> np.ndarray:
     joints = np.empty_like(action)  # actuator order -> qpos joint order (leg-major, hip then ankle)
     joints[..., 2 * _ACTUATOR_LEG + _ACTUATOR_IS_ANKLE] = action
     turned = _rotate_joints(joints, k)
@@ -138,3 +163,109 @@ def quarter_turns_to(direction: np.ndarray) -> int:
     action by ``+k``."""
     d = np.asarray(direction, dtype=np.float64)
     return int(np.argmax(DIRECTIONS @ d))
+
+
+# ---- an ant walking in a commanded grid direction on open floor ------------------------------------
+HEALTHY_Z = (0.2, 1.0)  # Ant-v5's healthy_z_range: outside it the ant has flipped or jumped
+FRAME_SKIP = 5          # AntMaze's: 5 physics steps of 0.01 s per control step
+CTRL_COST = 0.5         # Ant-v5's ctrl_cost_weight
+
+
+def ant_xml_path() -> Path:
+    """The AntMaze ant (gymnasium-robotics' asset): the same body the maze runs, on a plane."""
+    import gymnasium_robotics
+
+    return Path(gymnasium_robotics.__file__).parent / "envs" / "mujoco" / "assets" / "ant.xml"
+
+
+class AntWalkEnv:
+    """The maze's ant on open floor, rewarded for velocity along a commanded grid direction.
+
+    The learner always sees the world turned so that the command is +x (``rotate_obs(obs, -k)``)
+    and its action is turned back (``rotate_action(a, k)``); by the symmetry above this is exactly
+    a +x walker, and switching ``k`` mid-episode (every ``switch_every`` steps, at random) trains
+    the turns that a maze path needs. Reward per step: velocity along the command + 1 (alive)
+    - 0.5 * |a|^2 (Ant-v5's terms); the episode ends when the torso leaves ``HEALTHY_Z`` or after
+    ``horizon`` steps. Observations and actions: 27-D and 8-D as in AntMaze.
+    """
+
+    def __init__(self, horizon: int = 1000, switch_every: tuple[int, int] | None = (100, 300),
+                 reset_noise: float = 0.1, seed: int = 0):
+        import mujoco
+
+        self._mj = mujoco
+        self.model = mujoco.MjModel.from_xml_path(str(ant_xml_path()))
+        self.data = mujoco.MjData(self.model)
+        self.dt = self.model.opt.timestep * FRAME_SKIP
+        self.horizon, self.switch_every, self.reset_noise = horizon, switch_every, reset_noise
+        self.rng = np.random.default_rng(seed)
+        self.k, self.t, self._next_switch = 0, 0, None
+
+    def _raw_obs(self) -> np.ndarray:
+        return np.concatenate([self.data.qpos[2:], self.data.qvel]).astype(np.float64)
+
+    def obs(self) -> np.ndarray:
+        """What the +x learner sees: the observation turned by the command."""
+        return rotate_obs(self._raw_obs(), -self.k)
+
+    def _draw_switch(self) -> None:
+        self._next_switch = (None if self.switch_every is None
+                             else self.t + int(self.rng.integers(*self.switch_every)))
+
+    def reset(self) -> np.ndarray:
+        m, d = self.model, self.data
+        self._mj.mj_resetData(m, d)
+        d.qpos[:] = m.qpos0 + self.rng.uniform(-self.reset_noise, self.reset_noise, m.nq)
+        d.qpos[3:7] /= np.linalg.norm(d.qpos[3:7])
+        d.qvel[:] = self.reset_noise * self.rng.standard_normal(m.nv)
+        self._mj.mj_forward(m, d)
+        self.k, self.t = int(self.rng.integers(4)), 0
+        self._draw_switch()
+        return self.obs()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool]:
+        """Returns (obs, reward, terminated, truncated) for a learner's (+x frame) action."""
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        xy = self.data.qpos[:2].copy()
+        self.data.ctrl[:] = rotate_action(a, self.k)
+        for _ in range(FRAME_SKIP):
+            self._mj.mj_step(self.model, self.data)
+        self.t += 1
+        velocity = (self.data.qpos[:2] - xy) / self.dt
+        self.commanded_velocity = float(velocity @ DIRECTIONS[self.k])  # m/s along the command
+        reward = self.commanded_velocity + 1.0 - CTRL_COST * float(np.square(a).sum())
+        z = self.data.qpos[2]
+        terminated = not (HEALTHY_Z[0] <= z <= HEALTHY_Z[1]) or not np.isfinite(self.data.qpos).all()
+        if self._next_switch is not None and self.t >= self._next_switch:
+            self.k = int(self.rng.integers(4))
+            self._draw_switch()
+        return self.obs(), reward, terminated, self.t >= self.horizon
+
+
+class AntWalker:
+    """A trained +x walker (``scripts/train_ant_walker.py``'s ``.npz``) that walks any grid
+    direction: ``act(obs, k)`` turns the AntMaze observation by ``-k``, runs the actor's mean
+    network (numpy only, deterministic) and turns the action back by ``+k``."""
+
+    def __init__(self, path: str | Path):
+        with np.load(path, allow_pickle=False) as f:
+            self.obs_mean, self.obs_var = f["obs_mean"].astype(np.float64), f["obs_var"].astype(np.float64)
+            n = sum(1 for key in f.files if key.startswith("W"))
+            self.layers = [(f[f"W{i}"].astype(np.float64), f[f"b{i}"].astype(np.float64)) for i in range(n)]
+            self.info = json.loads(str(f["info"]))
+        if self.layers[0][0].shape[1] != OBS_DIM or self.layers[-1][0].shape[0] != ACTION_DIM:
+            raise ValueError(f"{path}: not an ant walker ({self.layers[0][0].shape[1]} inputs, "
+                             f"{self.layers[-1][0].shape[0]} outputs; expected {OBS_DIM}, {ACTION_DIM})")
+
+    def learner_action(self, learner_obs: np.ndarray) -> np.ndarray:
+        """The network on observations already in its +x frame: ``[..., 27] -> [..., 8]``."""
+        x = np.clip((learner_obs - self.obs_mean) / np.sqrt(self.obs_var + 1e-8), -10, 10)
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w.T + b
+            if i < len(self.layers) - 1:
+                x = np.tanh(x)
+        return np.clip(x, -1.0, 1.0)
+
+    def act(self, obs: np.ndarray, k: int) -> np.ndarray:
+        """Actuator commands that walk the ant in grid direction ``k`` (0 +x, 1 +y, 2 -x, 3 -y)."""
+        return rotate_action(self.learner_action(rotate_obs(obs, -k)), k)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -80,3 +81,41 @@ def test_directions_and_bad_shapes():
         rotate_obs(np.zeros(29), 1)
     with pytest.raises(ValueError, match="8 components, got 2"):
         rotate_action(np.zeros(2), 1)
+
+
+def test_cached_matrices_equal_the_explicit_maps():
+    from maze.ant import _rotate_action_explicit, _rotate_obs_explicit
+
+    rng = np.random.default_rng(1)
+    obs, act = rng.normal(size=(3, OBS_DIM)), rng.normal(size=(3, ACTION_DIM))
+    for k in range(4):
+        np.testing.assert_allclose(rotate_obs(obs, k), _rotate_obs_explicit(obs, k), atol=1e-12)
+        np.testing.assert_allclose(rotate_action(act, k), _rotate_action_explicit(act, k), atol=1e-12)
+
+
+def test_exported_walker_matches_the_trained_actor(tmp_path):
+    """The PPO script's export runs in numpy exactly as the torch actor's mean, in every direction."""
+    import importlib.util
+
+    import torch
+
+    from maze.ant import AntWalkEnv, AntWalker
+
+    spec = importlib.util.spec_from_file_location(
+        "train_ant_walker", Path(__file__).resolve().parents[1] / "scripts" / "train_ant_walker.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # its dataclass looks its module up there
+    spec.loader.exec_module(mod)
+    torch.manual_seed(0)
+    agent, rms = mod.Agent(hidden=16), mod.RunningMeanStd((OBS_DIM,))
+    env = AntWalkEnv(seed=0)
+    obs = np.stack([env.reset() for _ in range(6)])
+    rms.update(obs)
+    mod.export(agent, rms, tmp_path / "w.npz", {"steps": 0})
+    walker = AntWalker(tmp_path / "w.npz")
+    with torch.no_grad():
+        expected = agent.actor_mean(torch.as_tensor(rms.normalize(obs), dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(walker.learner_action(obs), np.clip(expected, -1, 1), atol=1e-5)
+    for k in range(4):  # act() = turn in, run, turn back
+        np.testing.assert_allclose(walker.act(rotate_obs(obs, k), k),
+                                   rotate_action(walker.learner_action(obs), k), atol=1e-9)
