@@ -37,3 +37,15 @@ def test_every_preset_table_is_a_valid_config_for_the_paper_target_tasks(name):
     for variant in table.TABLES[name]:
         for task in (0, 4, 8):
             TransferConfig(target_task=task, **table.parse_variant(variant)).validate()
+
+
+def test_bc_reference_trains_and_evaluates_on_real_demos(small_collection, tmp_path, capsys):
+    import json
+
+    bc = _load("bc_reference")
+    out = tmp_path / "bc.json"
+    assert bc.main(["--robot", "UR5e", "--task", "4", "--demos", "2", "--steps", "5", "--episodes", "1",
+                    "--data-dir", str(small_collection.path.parent), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["robot"] == "UR5e" and res["samples"] > 0 and res["episodes"] == 1
+    assert res["steps"] >= 5 and 0.0 <= res["success_rate"] <= 1.0
