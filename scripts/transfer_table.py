@@ -72,13 +72,19 @@ def parse_variant(text: str) -> dict:
     return kw
 
 
+def variant_dir(variant: str) -> str:
+    """A variant's directory name: ``ours-s:lam=0.5,align_loss="mmd"`` -> ``ours-s_lam0.5_align_lossmmd``."""
+    name = variant.replace(":", "_").replace(",", "_").replace("=", "")
+    return re.sub(r"[^A-Za-z0-9._-]", "", name)
+
+
 def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
     import torch
 
     torch.set_num_threads(args["threads"])
     from xrobot.transfer import RunDir, TransferConfig, run_transfer
 
-    out = Path(args["out"]) / f"{variant.replace(':', '_').replace('=', '').replace(',', '_')}" / f"task{task}_seed{seed}"
+    out = Path(args["out"]) / variant_dir(variant) / f"task{task}_seed{seed}"
     run = RunDir(out)
     if run.read_status().get("state") == "complete" and run.metrics.exists():
         return json.loads(run.metrics.read_text())

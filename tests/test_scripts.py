@@ -49,3 +49,10 @@ def test_bc_reference_trains_and_evaluates_on_real_demos(small_collection, tmp_p
     res = json.loads(out.read_text())
     assert res["robot"] == "UR5e" and res["samples"] > 0 and res["episodes"] == 1
     assert res["steps"] >= 5 and 0.0 <= res["success_rate"] <= 1.0
+
+
+def test_variant_directories_are_plain_names():
+    table = _load("transfer_table")
+    assert table.variant_dir("ours-s:lam=0.5") == "ours-s_lam0.5"
+    assert table.variant_dir('ours-s:align_loss="mmd"') == "ours-s_align_lossmmd"
+    assert table.variant_dir("ours-s:proxy_tasks_used=[1,7]") == "ours-s_proxy_tasks_used1_7"
