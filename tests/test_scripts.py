@@ -56,3 +56,12 @@ def test_variant_directories_are_plain_names():
     assert table.variant_dir("ours-s:lam=0.5") == "ours-s_lam0.5"
     assert table.variant_dir('ours-s:align_loss="mmd"') == "ours-s_align_lossmmd"
     assert table.variant_dir("ours-s:proxy_tasks_used=[1,7]") == "ours-s_proxy_tasks_used1_7"
+
+
+def test_adversarial_form_is_a_transfer_option():
+    from xrobot.cli import main
+
+    table = _load("transfer_table")
+    cfg = TransferConfig(**table.parse_variant('ours-s:adv_form="minimax"')).validate()
+    assert cfg.align_config().adv_form == "minimax"
+    assert main(["transfer", "--adv-form", "gan", "--no-progress"]) == 2

@@ -84,6 +84,8 @@ def _add_transfer(sub) -> None:
     p.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the task id")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--align-loss", default="adversarial", help="adversarial (paper) or mmd")
+    p.add_argument("--adv-form", default="confusion",
+                   help="encoder's adversarial term: confusion (default) or minimax (eq. 2 verbatim)")
     p.add_argument("--no-bc", action="store_true", help="alignment without BC (adversarial only)")
     p.add_argument("--proxy-tasks", default=None, help="proxy tasks for alignment (default: all others)")
     p.add_argument("--quick", action="store_true",
@@ -104,7 +106,8 @@ def _cmd_transfer(args) -> int:
                          lam=args.lam, seed=args.seed, out=args.out, device=args.device,
                          controller=args.controller, data_dir=args.data_dir, workers=args.workers,
                          preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
-                         threads=args.threads, align_loss=args.align_loss, use_bc=not args.no_bc,
+                         threads=args.threads, align_loss=args.align_loss, adv_form=args.adv_form,
+                         use_bc=not args.no_bc,
                          proxy_tasks_used=args.proxy_tasks, source_episodes=args.source_episodes,
                          progress=not args.no_progress, **base)
     if args.quick and args.out is None:  # keep quick runs apart from full runs of the same name

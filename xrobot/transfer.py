@@ -87,6 +87,9 @@ class TransferConfig:
     align_loss: str = "adversarial"
     """``adversarial`` (the paper's discriminator) or ``mmd`` (multi-scale Gaussian MMD between
     the robots' latent states, no discriminator gradient)."""
+    adv_form: str = "confusion"
+    """Encoder's adversarial term: ``confusion`` (KL(uniform || q), default) or ``minimax``
+    (eq. (2) verbatim); see :mod:`xrobot.align.losses`."""
     use_bc: bool = True
     """BC during alignment; False is the adversarial-only ablation (paper Table 4)."""
     proxy_tasks_used: list[int] | None = None
@@ -158,6 +161,7 @@ class TransferConfig:
         from xrobot.align import AlignConfig
 
         return AlignConfig.preset(self.preset, method=self.method, align_loss=self.align_loss,
+                                  adv_form=self.adv_form,
                                   use_bc=self.use_bc, **self._epoch_overrides()).validate()
 
 
