@@ -78,16 +78,30 @@ def variant_dir(variant: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "", name)
 
 
+def cell_dir(variant: str, seed: int, task: int, args: dict) -> Path:
+    return Path(args["out"]) / variant_dir(variant) / f"task{task}_seed{seed}"
+
+
+def finished_cell(variant: str, seed: int, task: int, args: dict) -> dict | None:
+    """The metrics of a complete cell, or None."""
+    from xrobot.report import RunDir
+
+    run = RunDir(cell_dir(variant, seed, task, args))
+    if run.read_status().get("state") == "complete" and run.metrics.exists():
+        return json.loads(run.metrics.read_text())
+    return None
+
+
 def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
     import torch
 
     torch.set_num_threads(args["threads"])
-    from xrobot.transfer import RunDir, TransferConfig, run_transfer
+    from xrobot.transfer import TransferConfig, run_transfer
 
-    out = Path(args["out"]) / variant_dir(variant) / f"task{task}_seed{seed}"
-    run = RunDir(out)
-    if run.read_status().get("state") == "complete" and run.metrics.exists():
-        return json.loads(run.metrics.read_text())
+    out = cell_dir(variant, seed, task, args)
+    done = finished_cell(variant, seed, task, args)
+    if done is not None:
+        return done
     kw = parse_variant(variant)
     base = dict(src=args["src"], tgt=args["tgt"], target_task=task, seed=seed, out=str(out),
                 demos=args["demos"], episodes=args["episodes"], video=args["video"],
@@ -121,6 +135,8 @@ def main() -> None:
     p.add_argument("--jobs", type=int, default=1, help="parallel cells (processes)")
     p.add_argument("--threads", type=int, default=1, help="torch threads per cell")
     p.add_argument("--out", default="runs/table7")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: tabulate the cells of the grid that are already complete")
     a = p.parse_args()
     if a.table:
         a.variants = TABLES[a.table]
@@ -134,17 +150,24 @@ def main() -> None:
     cells = [(v, s, k) for v in a.variants for s in seeds for k in tasks]
     t0 = time.time()
     results: dict[tuple, dict] = {}
-    with cf.ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn")) as pool:
-        futs = {pool.submit(run_cell, v, s, k, args): (v, s, k) for v, s, k in cells}
-        for i, fut in enumerate(cf.as_completed(futs), 1):
-            cell = futs[fut]
-            try:
-                results[cell] = fut.result()
-                sr = results[cell]["success_rate"]
-                print(f"[{i}/{len(cells)}] {cell[0]} seed {cell[1]} task {cell[2]}: {sr:.2f} "
-                      f"({time.time() - t0:.0f} s)", flush=True)
-            except Exception as e:  # one failed cell must not lose the others
-                print(f"[{i}/{len(cells)}] {cell} FAILED: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
+    if a.report_only:
+        for v, s, k in cells:
+            done = finished_cell(v, s, k, args)
+            if done is not None:
+                results[(v, s, k)] = done
+        cells = list(results)
+    else:
+        with cf.ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = {pool.submit(run_cell, v, s, k, args): (v, s, k) for v, s, k in cells}
+            for i, fut in enumerate(cf.as_completed(futs), 1):
+                cell = futs[fut]
+                try:
+                    results[cell] = fut.result()
+                    sr = results[cell]["success_rate"]
+                    print(f"[{i}/{len(cells)}] {cell[0]} seed {cell[1]} task {cell[2]}: {sr:.2f} "
+                          f"({time.time() - t0:.0f} s)", flush=True)
+                except Exception as e:  # one failed cell must not lose the others
+                    print(f"[{i}/{len(cells)}] {cell} FAILED: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
     wall = time.time() - t0
 
     out = Path(a.out)
@@ -159,7 +182,8 @@ def main() -> None:
             w.writerow([v, s, k, m["success_rate"], m["evaluation"]["num_unstable"], m.get("source_success_rate", ""),
                         round(ph["align"]["seconds"], 1), round(ph["adapt"]["seconds"], 1)])
     lines = [f"Sawyer -> UR5e zero-shot success ({len(seeds)} seeds x target tasks {tasks}, "
-             f"{a.demos} demos/task, {a.episodes} episodes/cell; wall {wall / 60:.1f} min)", "",
+             f"{a.demos} demos/task, {a.episodes} episodes/cell; " +
+             ("tabulated from finished cells)" if a.report_only else f"wall {wall / 60:.1f} min)"), "",
              "| variant | success (mean +- std) | cells | per cell (seed/task: rate) | unstable episodes "
              "| source robot success | align s/cell | paper |", "|---|---|---|---|---|---|---|---|"]
     for v in a.variants:

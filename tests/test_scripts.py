@@ -65,3 +65,27 @@ def test_adversarial_form_is_a_transfer_option():
     cfg = TransferConfig(**table.parse_variant('ours-s:adv_form="minimax"')).validate()
     assert cfg.align_config().adv_form == "minimax"
     assert main(["transfer", "--adv-form", "gan", "--no-progress"]) == 2
+
+
+def test_report_only_tabulates_finished_cells_and_runs_nothing(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    table = _load("transfer_table")
+    args = {"out": str(tmp_path)}
+    done = table.cell_dir("ours-s:lam=0", 0, 4, args)
+    done.mkdir(parents=True)
+    (done / "status.json").write_text(json.dumps({"state": "complete"}))
+    (done / "metrics.json").write_text(json.dumps({
+        "success_rate": 0.5, "source_success_rate": 1.0, "evaluation": {"num_unstable": 0},
+        "phases": {"align": {"seconds": 10.0}, "adapt": {"seconds": 1.0}}}))
+    running = table.cell_dir("ours-s:lam=0", 1, 4, args)
+    running.mkdir(parents=True)
+    (running / "status.json").write_text(json.dumps({"state": "running"}))
+    monkeypatch.setattr(table, "run_cell", lambda *a: (_ for _ in ()).throw(AssertionError("ran a cell")))
+    monkeypatch.setattr(sys, "argv", ["transfer_table.py", "--report-only", "--variants", "ours-s:lam=0",
+                                      "--seeds", "0,1", "--target-tasks", "4", "--out", str(tmp_path)])
+    table.main()
+    text = (tmp_path / "table.md").read_text()
+    assert "| ours-s:lam=0 | 0.50 +- 0.00 | 1 | 0/4: 0.50 | 0 | 1.00 +- 0.00 | 10 |" in text
+    assert "tabulated from finished cells" in text
