@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["OBS_DIM", "ACTION_DIM", "JOINT_SIGN", "DIRECTIONS", "AntWalkEnv", "AntWalker", "ant_xml_path", "rotate_qpos", "rotate_qvel", "rotate_obs",
+__all__ = ["OBS_DIM", "ACTION_DIM", "WALKER_OBS_DIM", "TARGET_SPEED", "MAX_STEER", "learner_input", "JOINT_SIGN", "DIRECTIONS", "AntWalkEnv", "AntWalker", "ant_xml_path", "rotate_qpos", "rotate_qvel", "rotate_obs",
            "rotate_action", "quarter_turns_to"]
 
 OBS_DIM = 27
@@ -165,10 +165,19 @@ def quarter_turns_to(direction: np.ndarray) -> int:
     return int(np.argmax(DIRECTIONS @ d))
 
 
-# ---- an ant walking in a commanded grid direction on open floor ------------------------------------
+# ---- an ant walking a commanded heading on open floor ---------------------------------------------
 HEALTHY_Z = (0.2, 1.0)  # Ant-v5's healthy_z_range: outside it the ant has flipped or jumped
 FRAME_SKIP = 5          # AntMaze's: 5 physics steps of 0.01 s per control step
 CTRL_COST = 0.5         # Ant-v5's ctrl_cost_weight
+#: Walking speed the walker is trained to hold (m/s). The task's own measurement: a walker
+#: rewarded for raw forward speed reaches ~3 m/s and flips over on the maze's sharp turns; an
+#: AntMaze cell is 4 m and medium's longest path (~12 cells) takes ~35 s of its 50 s at this speed.
+TARGET_SPEED = 1.5
+#: Steering range of the learner's command, radians either side of +x. The 90-degree symmetry
+#: covers the rest; +-60 (not +-45) leaves room for hysteresis when the planner picks the turn.
+MAX_STEER = np.pi / 3
+#: Learner input: the turned 27-D observation, then the command's (cos, sin) in its frame.
+WALKER_OBS_DIM = OBS_DIM + 2
 
 
 def ant_xml_path() -> Path:
@@ -178,18 +187,27 @@ def ant_xml_path() -> Path:
     return Path(gymnasium_robotics.__file__).parent / "envs" / "mujoco" / "assets" / "ant.xml"
 
 
-class AntWalkEnv:
-    """The maze's ant on open floor, rewarded for velocity along a commanded grid direction.
+def learner_input(obs: np.ndarray, k: int, heading: np.ndarray) -> np.ndarray:
+    """What the +x learner sees: the AntMaze observation turned by ``-k`` quarter turns, then the
+    commanded world heading (a unit 2-vector) in the same turned frame."""
+    u = np.asarray(heading, dtype=np.float64) @ _rot2(-_turns(k)).T
+    return np.concatenate([rotate_obs(obs, -k), u], axis=-1)
 
-    The learner always sees the world turned so that the command is +x (``rotate_obs(obs, -k)``)
-    and its action is turned back (``rotate_action(a, k)``); by the symmetry above this is exactly
-    a +x walker, and switching ``k`` mid-episode (every ``switch_every`` steps, at random) trains
-    the turns that a maze path needs. Reward per step: velocity along the command + 1 (alive)
-    - 0.5 * |a|^2 (Ant-v5's terms); the episode ends when the torso leaves ``HEALTHY_Z`` or after
-    ``horizon`` steps. Observations and actions: 27-D and 8-D as in AntMaze.
+
+class AntWalkEnv:
+    """The maze's ant on open floor, rewarded for walking a commanded heading at ``TARGET_SPEED``.
+
+    A command is a world heading ``R(k * 90 deg + theta) x`` with ``k`` in 0-3 and
+    ``|theta| <= MAX_STEER``. The learner sees the world turned by ``-k`` (``learner_input``) and its
+    action is turned back by ``+k``; by the symmetry above this is exactly a learner that only ever
+    steers within ``MAX_STEER`` of +x. Commands change every ``switch_every`` steps (uniform), with
+    ``k`` redrawn (sharp turns and reversals, as on a maze path) and ``theta`` redrawn (steering).
+    Reward per step: ``TARGET_SPEED - |v - TARGET_SPEED * heading|`` (velocity tracking: no gain
+    from going faster than the corridor allows) + 1 (alive) - 0.5 |a|^2 (Ant-v5's control cost).
+    The episode ends when the torso leaves ``HEALTHY_Z`` (flipped) or after ``horizon`` steps.
     """
 
-    def __init__(self, horizon: int = 1000, switch_every: tuple[int, int] | None = (100, 300),
+    def __init__(self, horizon: int = 1000, switch_every: tuple[int, int] | None = (50, 250),
                  reset_noise: float = 0.1, seed: int = 0):
         import mujoco
 
@@ -200,15 +218,19 @@ class AntWalkEnv:
         self.horizon, self.switch_every, self.reset_noise = horizon, switch_every, reset_noise
         self.rng = np.random.default_rng(seed)
         self.k, self.t, self._next_switch = 0, 0, None
+        self.heading = DIRECTIONS[0]
+        self.tracking_error = 0.0
 
     def _raw_obs(self) -> np.ndarray:
         return np.concatenate([self.data.qpos[2:], self.data.qvel]).astype(np.float64)
 
     def obs(self) -> np.ndarray:
-        """What the +x learner sees: the observation turned by the command."""
-        return rotate_obs(self._raw_obs(), -self.k)
+        return learner_input(self._raw_obs(), self.k, self.heading)
 
-    def _draw_switch(self) -> None:
+    def _new_command(self) -> None:
+        self.k = int(self.rng.integers(4))
+        theta = np.pi / 2 * self.k + self.rng.uniform(-MAX_STEER, MAX_STEER)
+        self.heading = np.array([np.cos(theta), np.sin(theta)])
         self._next_switch = (None if self.switch_every is None
                              else self.t + int(self.rng.integers(*self.switch_every)))
 
@@ -219,8 +241,8 @@ class AntWalkEnv:
         d.qpos[3:7] /= np.linalg.norm(d.qpos[3:7])
         d.qvel[:] = self.reset_noise * self.rng.standard_normal(m.nv)
         self._mj.mj_forward(m, d)
-        self.k, self.t = int(self.rng.integers(4)), 0
-        self._draw_switch()
+        self.t = 0
+        self._new_command()
         return self.obs()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool]:
@@ -232,20 +254,22 @@ class AntWalkEnv:
             self._mj.mj_step(self.model, self.data)
         self.t += 1
         velocity = (self.data.qpos[:2] - xy) / self.dt
-        self.commanded_velocity = float(velocity @ DIRECTIONS[self.k])  # m/s along the command
-        reward = self.commanded_velocity + 1.0 - CTRL_COST * float(np.square(a).sum())
+        self.commanded_velocity = float(velocity @ self.heading)  # m/s along the command
+        self.tracking_error = float(np.linalg.norm(velocity - TARGET_SPEED * self.heading))
+        reward = TARGET_SPEED - self.tracking_error + 1.0 - CTRL_COST * float(np.square(a).sum())
         z = self.data.qpos[2]
         terminated = not (HEALTHY_Z[0] <= z <= HEALTHY_Z[1]) or not np.isfinite(self.data.qpos).all()
         if self._next_switch is not None and self.t >= self._next_switch:
-            self.k = int(self.rng.integers(4))
-            self._draw_switch()
+            self._new_command()
         return self.obs(), reward, terminated, self.t >= self.horizon
 
 
 class AntWalker:
-    """A trained +x walker (``scripts/train_ant_walker.py``'s ``.npz``) that walks any grid
-    direction: ``act(obs, k)`` turns the AntMaze observation by ``-k``, runs the actor's mean
-    network (numpy only, deterministic) and turns the action back by ``+k``."""
+    """A trained walker (``scripts/train_ant_walker.py``'s ``.npz``) that walks any heading:
+    ``act(obs, heading)`` picks the quarter turn ``k`` nearest the heading (keeping the previous
+    one while it is within ``MAX_STEER``: no relabelling back and forth on a diagonal), runs the
+    actor's mean network on ``learner_input`` (numpy only, deterministic) and turns the action back.
+    """
 
     def __init__(self, path: str | Path):
         with np.load(path, allow_pickle=False) as f:
@@ -253,19 +277,36 @@ class AntWalker:
             n = sum(1 for key in f.files if key.startswith("W"))
             self.layers = [(f[f"W{i}"].astype(np.float64), f[f"b{i}"].astype(np.float64)) for i in range(n)]
             self.info = json.loads(str(f["info"]))
-        if self.layers[0][0].shape[1] != OBS_DIM or self.layers[-1][0].shape[0] != ACTION_DIM:
+        if self.layers[0][0].shape[1] != WALKER_OBS_DIM or self.layers[-1][0].shape[0] != ACTION_DIM:
             raise ValueError(f"{path}: not an ant walker ({self.layers[0][0].shape[1]} inputs, "
-                             f"{self.layers[-1][0].shape[0]} outputs; expected {OBS_DIM}, {ACTION_DIM})")
+                             f"{self.layers[-1][0].shape[0]} outputs; expected {WALKER_OBS_DIM}, {ACTION_DIM})")
+        self.k: int | None = None
 
-    def learner_action(self, learner_obs: np.ndarray) -> np.ndarray:
-        """The network on observations already in its +x frame: ``[..., 27] -> [..., 8]``."""
-        x = np.clip((learner_obs - self.obs_mean) / np.sqrt(self.obs_var + 1e-8), -10, 10)
+    def reset(self) -> None:
+        """Forget the quarter turn in use (call at the start of an episode)."""
+        self.k = None
+
+    def learner_action(self, x_in: np.ndarray) -> np.ndarray:
+        """The network on ``learner_input``: ``[..., 29] -> [..., 8]`` in the learner's frame."""
+        x = np.clip((x_in - self.obs_mean) / np.sqrt(self.obs_var + 1e-8), -10, 10)
         for i, (w, b) in enumerate(self.layers):
             x = x @ w.T + b
             if i < len(self.layers) - 1:
                 x = np.tanh(x)
         return np.clip(x, -1.0, 1.0)
 
-    def act(self, obs: np.ndarray, k: int) -> np.ndarray:
-        """Actuator commands that walk the ant in grid direction ``k`` (0 +x, 1 +y, 2 -x, 3 -y)."""
-        return rotate_action(self.learner_action(rotate_obs(obs, -k)), k)
+    def turn_for(self, heading: np.ndarray) -> int:
+        h = np.asarray(heading, dtype=np.float64)
+        if self.k is not None:
+            u = h @ _rot2(-self.k).T
+            if u[0] > 0 and abs(np.arctan2(u[1], u[0])) <= MAX_STEER:
+                return self.k
+        self.k = quarter_turns_to(h)
+        return self.k
+
+    def act(self, obs: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Actuator commands that walk the ant along the world ``heading`` (any 2-vector)."""
+        h = np.asarray(heading, dtype=np.float64)
+        h = h / max(np.linalg.norm(h), 1e-9)
+        k = self.turn_for(h)
+        return rotate_action(self.learner_action(learner_input(obs, k, h)), k)

@@ -21,8 +21,9 @@ different per domain, so the two domains of a setting get *unpaired* demonstrati
 start cells and noise), as the method assumes.
 
 Scales (trajectories per goal; the paper has ~10k over the proxy tasks, App. C.2):
-``paper`` 10000 / (goals - 1) per goal (umaze 1667, medium 400), ``small`` a tenth of that
-(167 / 40), ``tiny`` 5 per goal.
+``paper`` 10000 / (goals - 1) per goal (umaze 1667, medium 400; the ant in medium 5000 / 25 =
+200, as in the paper's Maze-MR), ``small`` a tenth of that (167 / 40, ant medium 20), ``tiny`` 5
+per goal.
 """
 
 from __future__ import annotations
@@ -52,15 +53,18 @@ __all__ = ["SCALES", "demos_per_goal", "MazeCollectConfig", "MazeCollectResult",
 
 SCALES = ("paper", "small", "tiny")
 PAPER_TRAJECTORIES = 10_000
+#: App. C.2: Maze-MR's medium maze had ~5k trajectories (umaze and the point settings ~10k).
+PAPER_TRAJECTORIES_ANT = {"umaze": 10_000, "medium": 5_000}
 
 
-def demos_per_goal(maze: str, scale: str) -> int:
+def demos_per_goal(maze: str, scale: str, agent: str = "point") -> int:
     """Demonstrations per goal at ``scale`` (see the module docstring)."""
     proxies = num_tasks(maze) - 1
+    total = PAPER_TRAJECTORIES_ANT[maze] if agent == "ant" else PAPER_TRAJECTORIES
     if scale == "paper":
-        return math.ceil(PAPER_TRAJECTORIES / proxies)
+        return math.ceil(total / proxies)
     if scale == "small":
-        return math.ceil(PAPER_TRAJECTORIES / 10 / proxies)
+        return math.ceil(total / 10 / proxies)
     if scale == "tiny":
         return 5
     raise bad_choice("scale", scale, SCALES)
@@ -82,9 +86,10 @@ def domain_layout(domain: str) -> StateLayout:
 def env_args(maze: str, domain: str) -> dict:
     """What rebuilds the env (stored as the file's ``env_args`` and in checkpoints)."""
     m, d = get_maze(maze), get_domain(domain)
-    return {"env_name": m.env_id, "type": "gymnasium-robotics",
-            "env_kwargs": {"continuing_task": False, "max_episode_steps": m.horizon},
-            "xrobot_maze": {"maze": m.name, "domain": d.to_dict(), "horizon": m.horizon,
+    a = m.for_agent(d.agent)
+    return {"env_name": a.env_id, "type": "gymnasium-robotics",
+            "env_kwargs": {"continuing_task": False, "max_episode_steps": a.horizon},
+            "xrobot_maze": {"maze": m.name, "domain": d.to_dict(), "horizon": a.horizon, "cell_size": a.scale,
                             "velocity_scale": VELOCITY_SCALE if d.dynamics == "velocity" else None,
                             "cells": [list(c) for c in free_cells(m.name)]}}
 
@@ -125,7 +130,7 @@ class MazeCollectConfig:
         get_domain(self.domain)
         self.goals = parse_goals(self.maze, self.goals)
         if self.episodes is None:
-            self.episodes = demos_per_goal(self.maze, self.scale)
+            self.episodes = demos_per_goal(self.maze, self.scale, get_domain(self.domain).agent)
         elif self.scale not in SCALES:
             raise bad_choice("scale", self.scale, SCALES)
         if not isinstance(self.episodes, int) or self.episodes < 0:
@@ -204,8 +209,8 @@ def collect(cfg: MazeCollectConfig) -> MazeCollectResult:
                 record = Episode(task_id=k, seed=cfg.seed, attempt=attempt, actions=ep.actions,
                                  states=ep.native, rewards=rewards, obs=env.obs_dict(ep.obs),
                                  success=ep.success, unstable=False,
-                                 model_file=f"gymnasium-robotics:{env.maze.env_id}",
-                                 block_xy=tuple(cell_center(cfg.maze, env.cells[k])))
+                                 model_file=f"gymnasium-robotics:{env.agent.env_id}",
+                                 block_xy=tuple(cell_center(cfg.maze, env.cells[k], env.scale)))
                 writer.record_attempt(record)
                 attempt += 1
                 if not ep.success:

@@ -1,4 +1,4 @@
-"""gymnasium-robotics PointMaze as the paper's maze domains: tasks are goal cells.
+"""gymnasium-robotics PointMaze and AntMaze as the paper's maze domains: tasks are goal cells.
 
 A *task* is a goal cell; its id is the cell's index among the maze's free cells in row-major order
 (row ``i`` from the top, column ``j`` from the left, as in the env's ``maze_map``). This table is
@@ -16,15 +16,19 @@ the one place the ids are defined (``tests/test_maze_envs.py`` checks it against
         id:   18     19     20     21     22     23     24     25
         cell: (5,3)  (5,4)  (5,6)  (6,1)  (6,2)  (6,3)  (6,5)  (6,6)
 
-Cell ``(i, j)`` has its centre at ``x = j + 0.5 - W/2``, ``y = H/2 - i - 0.5`` (the env's
-``cell_rowcol_to_xy``). In a transfer run one goal is the target task and all the others are the
+Cell ``(i, j)`` has its centre at ``x = s (j + 0.5 - W/2)``, ``y = s (H/2 - i - 0.5)`` (the env's
+``cell_rowcol_to_xy``), with ``s`` the agent's metres per cell (point 1, ant 4). In a transfer run one goal is the target task and all the others are the
 proxy tasks (paper: 6 for umaze, 25 for medium).
 
 An episode: ``reset`` puts the goal in its cell and the agent in a start cell (uniformly random
-among the other free cells unless given), both with the env's own uniform noise of +-0.25 per
-axis; the env is built with ``continuing_task=False``; success is the env's own criterion (the
-point within 0.45 of the goal, ``compute_terminated``), and the episode ends at the first
-success or after the maze's horizon (300 / 600 steps).
+among the other free cells unless given), both with a uniform noise of +-0.25 m per axis; the env
+is built with ``continuing_task=False``; success is the env's own criterion (the agent within
+0.45 m of the goal, ``compute_terminated``), and the episode ends at the first success or after
+the horizon (point 300 / 600, ant 700 / 1000 steps). AntMaze scales its position noise with the
+cell (+-1 m in a 4 m cell), which would put the unobservable goal up to 1.4 m from the cell
+centre, out of the 0.45 m success radius of any policy that learns the *cell* as its task; the
+ant's noise range is therefore set to the point's +-0.25 m. The ant's episode also ends,
+as a failure, when its torso leaves Ant-v5's healthy height range (flipped over: it cannot get up).
 """
 
 from __future__ import annotations
@@ -34,11 +38,17 @@ import re
 
 import numpy as np
 
-from maze.settings import DomainDef, MazeDef, VELOCITY_SCALE, get_domain, get_maze
+from maze.settings import AgentMaze, DomainDef, MazeDef, VELOCITY_SCALE, get_domain, get_maze
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["free_cells", "num_tasks", "cell_of", "task_of", "parse_goal", "parse_goals",
-           "cell_center", "MazeDomainEnv", "make_env", "maze_map", "DEFAULT_TARGET_GOALS"]
+           "cell_center", "MazeDomainEnv", "make_env", "maze_map", "DEFAULT_TARGET_GOALS",
+           "POSITION_NOISE"]
+
+#: Half-width (m) of the uniform noise on the start and goal positions (PointMaze's own).
+POSITION_NOISE = 0.25
+#: Ant-v5's healthy torso height range: outside it the ant has flipped (or jumped).
+ANT_HEALTHY_Z = (0.2, 1.0)
 
 #: The three fixed target goals per maze of the paper-table script (paper: "three fixed goals");
 #: far-apart cells so that the three target tasks differ: the two ends of the U and its bend;
@@ -115,19 +125,20 @@ def parse_goals(maze: str, text) -> list[int]:
     return sorted(out)
 
 
-def cell_center(maze: str, cell) -> np.ndarray:
-    """World (x, y) of a cell's centre (same formula as the env's ``cell_rowcol_to_xy``)."""
+def cell_center(maze: str, cell, scale: float = 1.0) -> np.ndarray:
+    """World (x, y) of a cell's centre for ``scale`` metres per cell (the env's
+    ``cell_rowcol_to_xy``)."""
     m = maze_map(maze)
     h, w = len(m), len(m[0])
-    return np.array([cell[1] + 0.5 - w / 2, h / 2 - cell[0] - 0.5])
+    return scale * np.array([cell[1] + 0.5 - w / 2, h / 2 - cell[0] - 0.5])
 
 
 class MazeDomainEnv:
     """One domain (:class:`maze.settings.DomainDef`) of one maze: domain observations and actions
     in, episodes with goal cells, the env's own success test.
 
-    ``reset`` and ``step`` return the domain's flat observation (for the point 4-D, in the domain's
-    frame); :meth:`native_obs` is the world-frame one the experts use; :meth:`obs_dict` splits a
+    ``reset`` and ``step`` return the domain's flat observation (point 4-D, ant 29-D, in the
+    domain's frame); :meth:`native_obs` is the world-frame one the experts use; :meth:`obs_dict` splits a
     flat observation into the layout's keys.
     """
 
@@ -138,21 +149,31 @@ class MazeDomainEnv:
         gym.register_envs(gymnasium_robotics)
         self.maze: MazeDef = get_maze(maze)
         self.domain: DomainDef = get_domain(domain) if isinstance(domain, str) else domain.validate()
-        if self.domain.agent != "point":
-            raise XRobotError(f"domain {self.domain.name!r}: agent {self.domain.agent!r} has no env yet")
+        self.agent: AgentMaze = self.maze.for_agent(self.domain.agent)
+        self.is_ant = self.domain.agent == "ant"
         self.cells = free_cells(self.maze.name)
         self.render_enabled = render
         kwargs = dict(render_mode="rgb_array", width=image_size, height=image_size) if render else {}
         if render:
             os.environ.setdefault("MUJOCO_GL", "egl")
-        self.env = gym.make(self.maze.env_id, continuing_task=False, disable_env_checker=True,
-                            max_episode_steps=self.maze.horizon, **kwargs)
-        self.u = self.env.unwrapped  # PointMazeEnv: we count steps ourselves (both dynamics)
+            if self.is_ant:  # Ant-v5's camera follows the torso; the maze wants a top-down view
+                m = maze_map(self.maze.name)
+                kwargs["default_camera_config"] = {
+                    "trackbodyid": -1, "elevation": -90.0, "azimuth": 90.0, "lookat": np.zeros(3),
+                    "distance": 1.3 * self.agent.scale * max(len(m), len(m[0]))}
+        if self.is_ant:
+            kwargs["include_cfrc_ext_in_observation"] = False  # 27 + 2 = 29 dims, as in the paper
+        self.env = gym.make(self.agent.env_id, continuing_task=False, disable_env_checker=True,
+                            max_episode_steps=self.agent.horizon, **kwargs)
+        self.u = self.env.unwrapped  # we count steps ourselves (all dynamics)
         try:  # gymnasium-robotics leaves its generated maze XML in the temp dir; only needed to build
             os.remove(self.u.tmp_xml_file_path)
         except OSError:
             pass
-        self.model, self.data = self.u.model, self.u.data
+        # AntMaze multiplies this range by its 4 m cells (see the module docstring)
+        self.u.position_noise_range = POSITION_NOISE / self.agent.scale
+        body = self.u.ant_env if self.is_ant else self.u
+        self.model, self.data = body.model, body.data
         if self.domain.dynamics == "velocity":
             self.model.dof_damping[:] = 0.0  # no damping: free-space motion is exactly v * dt
         self.rng = np.random.default_rng(0)
@@ -163,7 +184,12 @@ class MazeDomainEnv:
     # ---- properties ------------------------------------------------------------------------
     @property
     def horizon(self) -> int:
-        return self.maze.horizon
+        return self.agent.horizon
+
+    @property
+    def scale(self) -> float:
+        """Metres per cell."""
+        return self.agent.scale
 
     @property
     def num_tasks(self) -> int:
@@ -179,12 +205,23 @@ class MazeDomainEnv:
         return self.cells[self.task]
 
     @property
+    def frame_skip(self) -> int:
+        return int((self.u.ant_env if self.is_ant else self.u.point_env).frame_skip)
+
+    @property
     def dt(self) -> float:
-        return float(self.model.opt.timestep) * int(self.u.point_env.frame_skip)
+        return float(self.model.opt.timestep) * self.frame_skip
 
     def native_obs(self) -> np.ndarray:
-        """World-frame ``(x, y, vx, vy)``."""
+        """World-frame point ``(x, y, vx, vy)``; ant ``(x, y) + qpos[2:15] + qvel`` (29-D)."""
+        if self.is_ant:
+            return np.concatenate([self.data.qpos[:15], self.data.qvel[:14]]).astype(np.float64)
         return np.concatenate([self.data.qpos[:2], self.data.qvel[:2]]).astype(np.float64)
+
+    @property
+    def fell(self) -> bool:
+        """The ant's torso is outside its healthy height range (always False for the point)."""
+        return self.is_ant and not ANT_HEALTHY_Z[0] <= float(self.data.qpos[2]) <= ANT_HEALTHY_Z[1]
 
     def obs(self) -> np.ndarray:
         return self.domain.obs_from_native(self.native_obs())
@@ -222,15 +259,16 @@ class MazeDomainEnv:
             raise XRobotError("call reset(task, seed) before step()")
         native = np.clip(self.domain.action_to_native(np.asarray(action, dtype=np.float64).reshape(-1)),
                          -1.0, 1.0)
-        if native.shape != (2,):
-            raise XRobotError(f"point actions are 2-D, got shape {np.shape(action)}")
-        if self.domain.dynamics == "force":
-            self.u.step(native)  # the env's own step: clips velocity to 5 m/s, applies the force
+        n = self.domain.agent_def.action_dim
+        if native.shape != (n,):
+            raise XRobotError(f"{self.domain.agent} actions are {n}-D, got shape {np.shape(action)}")
+        if self.domain.dynamics in ("force", "torque"):
+            self.u.step(native)  # the env's own step (the point's clips its velocity to 5 m/s)
         else:
             self._velocity_step(native)
         self.t += 1
         self.success = bool(self.u.compute_terminated(self.data.qpos[:2].copy(), self.u.goal, {}))
-        done = self.success or self.t >= self.horizon
+        done = self.success or self.t >= self.horizon or self.fell
         return self.obs(), self.success, done
 
     def _velocity_step(self, native: np.ndarray) -> None:
@@ -238,7 +276,7 @@ class MazeDomainEnv:
 
         self.data.ctrl[:] = 0.0
         self.data.qvel[:2] = VELOCITY_SCALE * native
-        mujoco.mj_step(self.model, self.data, nstep=int(self.u.point_env.frame_skip))
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
 
     def render_frame(self) -> np.ndarray:
         if not self.render_enabled:

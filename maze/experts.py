@@ -7,6 +7,11 @@
 - No-inertia point (action = velocity): P-control ``a = clip(10 * (waypoint - pos), -1, 1)``; with
   ``dt * VELOCITY_SCALE * 10 = 0.3`` it closes 30% of the remaining distance per step near a
   waypoint, so it never overshoots.
+- Ant: the learned walker (:class:`maze.ant.AntWalker`, PPO, shipped as ``assets/ant_walker.npz``)
+  walks the heading ``waypoint - pos`` at its trained speed; it moves on to the next waypoint
+  ``ANT_SWITCH_DIST`` (m) before reaching a cell centre, so it cuts into the next corridor instead of
+  stopping on the corner (the corridors are 4 m wide). This is the paper's "PPO agent that moves
+  one square up, down, left or right, composed with BFS" (App. C.2), with steering.
 
 Waypoints are the centres of the BFS path's cells after the start cell, ending in the goal cell's
 centre. The experts aim at the goal *cell* (the task), not at the episode's noisy goal point,
@@ -17,19 +22,26 @@ world-frame actions; :func:`run_expert_episode` maps them into the domain.
 
 from __future__ import annotations
 
+import functools
+import os
 import time
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from maze.envs import MazeDomainEnv, cell_center, free_cells, maze_map
+from xrobot.errors import XRobotError
 
-__all__ = ["bfs_path", "WaypointExpert", "expert_for", "run_expert_episode", "ExpertEpisode",
-           "measure_expert"]
+__all__ = ["bfs_path", "WaypointExpert", "AntExpert", "expert_for", "run_expert_episode", "ExpertEpisode",
+           "measure_expert", "default_walker", "DEFAULT_WALKER"]
 
 SWITCH_DIST = 0.1
 P_GAIN, D_GAIN = 10.0, -1.0
+ANT_SWITCH_DIST = 1.0
+#: The shipped ant walker (``scripts/train_ant_walker.py``'s export); ``XROBOT_ANT_WALKER`` overrides.
+DEFAULT_WALKER = Path(__file__).resolve().parents[1] / "assets" / "ant_walker.npz"
 
 
 def bfs_path(maze: str, start: tuple[int, int], goal: tuple[int, int]) -> list[tuple[int, int]]:
@@ -73,8 +85,39 @@ class WaypointExpert:
         return np.clip(a, -1.0, 1.0)
 
 
-def expert_for(env: MazeDomainEnv) -> WaypointExpert:
+@functools.lru_cache(maxsize=4)
+def default_walker(path: str | None = None):
+    """The ant walker at ``path`` (default ``$XROBOT_ANT_WALKER`` or ``DEFAULT_WALKER``), loaded once."""
+    from maze.ant import AntWalker
+
+    path = Path(path or os.environ.get("XROBOT_ANT_WALKER") or DEFAULT_WALKER)
+    if not path.exists():
+        raise XRobotError(f"no ant walker at {str(path)!r}: the ant's expert needs one; train it with "
+                          f"'python scripts/train_ant_walker.py --out {path}' (see maze/README.md)")
+    return AntWalker(path)
+
+
+class AntExpert:
+    """BFS over cells, then the walker along the heading to the next cell centre (ant's native obs)."""
+
+    def __init__(self, maze: str, start_cell, goal_cell, scale: float, walker=None):
+        path = bfs_path(maze, start_cell, goal_cell)
+        self.waypoints = [cell_center(maze, c, scale) for c in path[1:]] or [cell_center(maze, goal_cell, scale)]
+        self.k = 0
+        self.walker = walker or default_walker()
+        self.walker.reset()
+
+    def act(self, native_obs: np.ndarray) -> np.ndarray:
+        pos = native_obs[:2]
+        if self.k < len(self.waypoints) - 1 and np.linalg.norm(self.waypoints[self.k] - pos) < ANT_SWITCH_DIST:
+            self.k += 1
+        return self.walker.act(native_obs[2:], self.waypoints[self.k] - pos)
+
+
+def expert_for(env: MazeDomainEnv):
     """The expert of ``env``'s current episode (call after ``env.reset``)."""
+    if env.is_ant:
+        return AntExpert(env.maze.name, env.start_cell, env.goal_cell, env.scale)
     return WaypointExpert(env.maze.name, env.start_cell, env.goal_cell,
                           inertia=env.domain.dynamics == "force")
 
@@ -83,9 +126,10 @@ def expert_for(env: MazeDomainEnv) -> WaypointExpert:
 class ExpertEpisode:
     obs: np.ndarray  # [T, n] domain observations before each action
     actions: np.ndarray  # [T, a] domain actions
-    native: np.ndarray  # [T, 4] world-frame (x, y, vx, vy) before each action
+    native: np.ndarray  # [T, n] world-frame native observation before each action
     success: bool
     frames: list | None = None
+    fell: bool = False  # the ant flipped over (the episode ended there, a failure)
 
     @property
     def length(self) -> int:
@@ -113,7 +157,7 @@ def run_expert_episode(env: MazeDomainEnv, task: int, seed: int, start_cell=None
     if render:
         frames.append(env.render_frame())
     return ExpertEpisode(np.array(observations), np.array(actions, dtype=np.float32), np.array(native),
-                         success, frames if render else None)
+                         success, frames if render else None, fell=env.fell)
 
 
 def measure_expert(maze: str, domain: str, episodes: int = 100, seed: int = 0) -> dict:
@@ -121,16 +165,18 @@ def measure_expert(maze: str, domain: str, episodes: int = 100, seed: int = 0) -
     env = MazeDomainEnv(maze, domain)
     rng = np.random.default_rng(seed)
     n = len(free_cells(maze))
-    lengths, successes, t0, steps = [], 0, time.perf_counter(), 0
+    lengths, successes, fell, t0, steps = [], 0, 0, time.perf_counter(), 0
     for _ in range(episodes):
         ep = run_expert_episode(env, int(rng.integers(n)), int(rng.integers(2**31 - 1)))
         successes += ep.success
+        fell += ep.fell
         steps += ep.length
         if ep.success:
             lengths.append(ep.length)
     wall = time.perf_counter() - t0
     env.close()
     return {"maze": maze, "domain": domain, "episodes": episodes, "success_rate": successes / episodes,
+            "fell": fell,
             "mean_steps": float(np.mean(lengths)) if lengths else float("nan"),
             "max_steps": int(np.max(lengths)) if lengths else 0, "steps_per_s": steps / wall,
             "seconds": wall}

@@ -7,13 +7,17 @@ A *domain* is one agent in one maze with one way of seeing and driving it:
     point-swap         point  force     swap_xy        identity          O (target)
     point-swap-neg     point  force     swap_xy        negate            OA (target)
     point-noinertia    point  velocity  identity       identity          D (source)
+    point-noinertia-swap  point  velocity  swap_xy     identity          MR (source)
+    ant                ant    torque    identity       identity          MR (target)
 
 and a *setting* is an ordered (source, target) pair of domains plus the model preset it trains with:
 
     O   Maze2D-O   point -> point-swap          the target sees x and y swapped (obs and velocity)
     OA  Maze2D-OA  point -> point-swap-neg      as O, and the target's actions are negated
     D   Maze-D     point-noinertia -> point     the source has no inertia: its action *is* its velocity
-    MR  Maze-MR    (point -> ant; a later issue: registered, not yet available)
+    MR  Maze-MR    point-noinertia-swap -> ant  the target is the AntMaze ant (29-D obs, 8 torques);
+                   the source sees x and y reversed w.r.t. the ant (App. C.1: so that nothing
+                   about position leaks through the raw inputs without alignment)
 
 The domains' data files are keyed by domain, not by setting: ``point`` is the same domain in O, OA
 and D, so its demonstrations are collected once per maze and shared (:mod:`maze.collect`).
@@ -28,6 +32,10 @@ Dynamics:
 
 - ``force``: gymnasium-robotics' point mass as it is (2-D force, gear 100, damping 1, speed
   clipped to 5 m/s, 100 Hz): the action sets the acceleration, so the point has inertia.
+- ``torque``: the AntMaze ant as it is (gymnasium's Ant-v5 body, 8 hip/ankle torques in [-1, 1],
+  gear 150, 5 physics steps of 0.01 s per control step). Its native observation is the 29-D
+  ``(x, y) + qpos[2:15] + qvel`` of :mod:`maze.ant`'s layout (``include_cfrc_ext_in_observation=
+  False``, as in the paper).
 - ``velocity`` (no inertia): before every physics step the joint velocity is *set* to
   ``VELOCITY_SCALE * action`` (m/s), with actuator force 0 and joint damping 0. With no force,
   no damping and no gravity MuJoCo's acceleration in free space is exactly 0, so the semi-implicit
@@ -39,8 +47,9 @@ Dynamics:
   diverge. The observed velocity is MuJoCo's after the step: the commanded one in free space, its
   wall-tangent part (or 0) at a wall.
 
-Mazes: ``umaze`` (PointMaze_UMaze-v3, 7 free cells, horizon 300) and ``medium``
-(PointMaze_Medium-v3, 26 free cells, horizon 600); cell ids are listed in :mod:`maze.envs`.
+Mazes: ``umaze`` (7 free cells) and ``medium`` (26 free cells); the point runs PointMaze_*-v3
+(cells 1 m, horizon 300 / 600), the ant AntMaze_*-v5 (cells 4 m, horizon 700 / 1000, the paper's);
+cell ids are listed in :mod:`maze.envs`.
 """
 
 from __future__ import annotations
@@ -51,7 +60,7 @@ import numpy as np
 
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["AgentDef", "DomainDef", "MazeDef", "Setting", "AGENTS", "DOMAINS", "MAZES", "SETTINGS",
+__all__ = ["AgentDef", "AgentMaze", "DomainDef", "MazeDef", "Setting", "AGENTS", "DOMAINS", "MAZES", "SETTINGS",
            "OBS_TRANSFORMS", "ACTION_TRANSFORMS", "DYNAMICS", "VELOCITY_SCALE",
            "get_setting", "get_domain", "get_maze", "available_settings"]
 
@@ -61,7 +70,7 @@ __all__ = ["AgentDef", "DomainDef", "MazeDef", "Setting", "AGENTS", "DOMAINS", "
 #: cover the maze at the same pace; at 5 m/s (the force point's speed clip) they take ~44 / ~85.
 VELOCITY_SCALE = 3.0
 
-DYNAMICS = ("force", "velocity")
+DYNAMICS = ("force", "velocity", "torque")
 OBS_TRANSFORMS = ("identity", "swap_xy")
 ACTION_TRANSFORMS = ("identity", "negate")
 
@@ -86,21 +95,40 @@ class AgentDef:
 AGENTS: dict[str, AgentDef] = {
     # obs (x, y, vx, vy): stored as obs/pos [T, 2] and obs/vel [T, 2] in the domain's own frame
     "point": AgentDef("point", ("pos", "vel"), (2, 2), 2, (0, 1), (2, 3)),
-    # "ant": the 29-D AntMaze agent, for setting MR (a later issue)
+    # obs (x, y) + qpos[2:15] + qvel (maze.ant's layout): obs/pos [T, 2], obs/qpos [T, 13],
+    # obs/qvel [T, 14]; x/y velocity are qvel's first two entries (world frame)
+    "ant": AgentDef("ant", ("pos", "qpos", "qvel"), (2, 13, 14), 8, (0, 1), (15, 16)),
 }
+
+
+@dataclass(frozen=True)
+class AgentMaze:
+    """One agent's gymnasium-robotics env of a maze."""
+
+    env_id: str
+    horizon: int
+    """Step limit of an episode (the registered env's max_episode_steps; paper: point 300 / 600,
+    ant 700 / 1000)."""
+    scale: float
+    """Metres per cell (the env's ``maze_size_scaling``)."""
 
 
 @dataclass(frozen=True)
 class MazeDef:
     name: str
-    env_id: str
-    horizon: int
-    """Step limit of an episode (the registered env's max_episode_steps; paper: 300 / 600)."""
+    agents: dict[str, AgentMaze]
+
+    def for_agent(self, agent: str) -> AgentMaze:
+        if agent not in self.agents:
+            raise bad_choice(f"agent of maze {self.name!r}", agent, self.agents)
+        return self.agents[agent]
 
 
 MAZES: dict[str, MazeDef] = {
-    "umaze": MazeDef("umaze", "PointMaze_UMaze-v3", 300),
-    "medium": MazeDef("medium", "PointMaze_Medium-v3", 600),
+    "umaze": MazeDef("umaze", {"point": AgentMaze("PointMaze_UMaze-v3", 300, 1.0),
+                               "ant": AgentMaze("AntMaze_UMaze-v5", 700, 4.0)}),
+    "medium": MazeDef("medium", {"point": AgentMaze("PointMaze_Medium-v3", 600, 1.0),
+                                 "ant": AgentMaze("AntMaze_Medium-v5", 1000, 4.0)}),
 }
 
 
@@ -172,6 +200,8 @@ DOMAINS: dict[str, DomainDef] = {d.name: d.validate() for d in (
     DomainDef("point-swap", obs_transform="swap_xy"),
     DomainDef("point-swap-neg", obs_transform="swap_xy", action_transform="negate"),
     DomainDef("point-noinertia", dynamics="velocity"),
+    DomainDef("point-noinertia-swap", dynamics="velocity", obs_transform="swap_xy"),
+    DomainDef("ant", agent="ant", dynamics="torque"),
 )}
 
 
@@ -184,7 +214,8 @@ class Setting:
     source: str
     target: str
     preset: str
-    """``xrobot.align.AlignConfig`` preset (App. C.3): Maze2D uses ``paper``, Maze-D ``maze-d``."""
+    """``xrobot.align.AlignConfig`` preset (App. C.3): Maze2D uses ``paper``, Maze-D ``maze-d``,
+    Maze-MR ``maze-mr``."""
     correspondence: bool
     """Whether a ground-truth state correspondence exists (O, OA), so Table 1's score is defined."""
     available: bool = True
@@ -225,10 +256,8 @@ SETTINGS: dict[str, Setting] = {s.key: s for s in (
     Setting("O", "Maze2D-O", "point", "point-swap", "paper", correspondence=True),
     Setting("OA", "Maze2D-OA", "point", "point-swap-neg", "paper", correspondence=True),
     Setting("D", "Maze-D", "point-noinertia", "point", "maze-d", correspondence=False),
-    # Maze-MR slots in here once the "ant" agent exists: source a swapped no-inertia point
-    # (paper C.1: the point's x/y are reversed w.r.t. the ant's), target the AntMaze ant.
-    Setting("MR", "Maze-MR", "point-noinertia", "ant", "maze-mr", correspondence=False,
-            available=False, note="point -> ant is a separate issue; not implemented yet"),
+    # paper C.1: the point's x/y are reversed w.r.t. the ant's, so the source is the swapped one
+    Setting("MR", "Maze-MR", "point-noinertia-swap", "ant", "maze-mr", correspondence=False),
 )}
 
 
@@ -237,7 +266,7 @@ def available_settings() -> list[str]:
 
 
 def get_setting(key: str) -> Setting:
-    """The setting ``key`` (``O``, ``OA``, ``D``; case-insensitive), or an error listing them."""
+    """The setting ``key`` (``O``, ``OA``, ``D``, ``MR``; case-insensitive), or an error listing them."""
     s = SETTINGS.get(str(key).upper())
     if s is None:
         raise bad_choice("setting", key, available_settings())

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from maze.collect import collect, default_demo_path, demos_per_goal, env_args, MazeCollectConfig, SCALES
+from maze.experts import default_walker
 from maze.envs import DEFAULT_TARGET_GOALS, MazeDomainEnv, cell_of, free_cells, num_tasks, parse_goal
 from maze.settings import get_maze, get_setting
 from xrobot import __version__
@@ -122,7 +123,7 @@ class MazeTransferConfig:
             self.target_goal = DEFAULT_TARGET_GOALS[self.maze][0]
         self.target_goal = parse_goal(self.maze, self.target_goal)
         if self.demos is None:
-            self.demos = demos_per_goal(self.maze, self.scale)
+            self.demos = demos_per_goal(self.maze, self.scale, s.target_domain.agent)
         elif self.scale not in SCALES:
             raise bad_choice("scale", self.scale, SCALES)
         if self.source_episodes is None:
@@ -193,6 +194,8 @@ class MazeTransferConfig:
 def _ensure_demos(cfg: MazeTransferConfig) -> dict[str, Path]:
     """Each domain's demo file, collecting what is missing: source all goals, target proxy goals."""
     s = get_setting(cfg.setting)
+    if "ant" in (s.source_domain.agent, s.target_domain.agent):
+        default_walker()  # the ant's expert: fail before collecting anything if it is missing
     paths = {}
     for role, domain in (("source", s.source), ("target", s.target)):
         goals = list(range(num_tasks(cfg.maze))) if role == "source" else cfg.proxy_goals
@@ -315,7 +318,7 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
             marked = [caption(f, f"{text} {verdict}" if j >= n - 8 else text,
                               color if j >= n - 8 else (255, 255, 255)) for j, f in enumerate(frames[i])]
             ep["video"] = str(write_mp4(Path(video_dir) / f"{maze}_{domain}_goal{goal}_ep{i:03d}.mp4",
-                                        marked, fps=100 / frame_skip / 2))
+                                        marked, fps=min(25.0, 1.0 / (envs[0].dt * frame_skip))))
         eps.append(ep)
     rate = float(success.mean())
     return {"robot": domain, "domain": domain, "maze": maze, "task_id": goal, "goal_cell": list(cell_of(maze, goal)),

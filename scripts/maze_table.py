@@ -33,6 +33,8 @@ PAPER_T2 = {  # (setting, maze): {method: (mean, std)}
     ("OA", "medium"): {"ours": (0.61, 0.32), "ours-s": (0.72, 0.29), "gama": (0.61, 0.42)},
     ("D", "umaze"): {"ours": (0.26, 0.26), "ours-s": (0.50, 0.41), "gama": (0.03, 0.05)},
     ("D", "medium"): {"ours": (0.36, 0.29), "ours-s": (0.72, 0.27), "gama": (0.01, 0.03)},
+    ("MR", "umaze"): {"ours": (0.20, 0.26), "ours-s": (0.42, 0.32), "gama": (0.00, 0.00)},
+    ("MR", "medium"): {"ours": (0.39, 0.17), "ours-s": (0.48, 0.24), "gama": (0.00, 0.00)},
 }
 PAPER_T1 = {
     ("O", "umaze"): {"ours": (0.11, 0.06), "ours-s": (1.98, 0.54), "gama": (0.09, 0.04)},
@@ -56,10 +58,11 @@ def parse_args(argv=None):
     p.add_argument("--max-steps-per-epoch", type=int, default=100)
     p.add_argument("--adapt-epochs", type=int, default=20)
     p.add_argument("--lr", type=float, default=3e-4)
-    p.add_argument("--preset-d", default=None, help="preset for setting D (default: the setting's, maze-d)")
+    p.add_argument("--preset-d", default=None,
+                   help="preset for settings D and MR (default: the setting's, maze-d / maze-mr)")
     p.add_argument("--d-width", type=int, default=256,
-                   help="Maze-D hidden width/latent size (maze-d preset: 512; 256 keeps a CPU run under ~4 min)")
-    p.add_argument("--d-batch", type=int, default=256, help="Maze-D batch size (maze-d preset: 512)")
+                   help="Maze-D / MR hidden width and latent size (presets: 512; 256 keeps a CPU run under ~4 min)")
+    p.add_argument("--d-batch", type=int, default=256, help="Maze-D / MR batch size (presets: 512)")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--video", type=int, default=2)
     p.add_argument("--compare-no-adv", action="store_true", help="lam=0 twin in O/OA runs (latent picture)")
@@ -95,10 +98,10 @@ def run_one(args, r: dict) -> None:
     cfg = MazeTransferConfig(setting=r["setting"], maze=r["maze"], method=r["method"], target_goal=r["goal"],
                              seed=r["seed"], scale=args.scale, demos=args.demos, episodes=args.episodes,
                              video=args.video, out=str(r["dir"]), data_dir=args.data_dir, device=args.device,
-                             preset=args.preset_d if s.key == "D" else None, align_epochs=args.align_epochs,
+                             preset=args.preset_d if s.key in ("D", "MR") else None, align_epochs=args.align_epochs,
                              adapt_epochs=args.adapt_epochs, max_steps_per_epoch=args.max_steps_per_epoch,
-                             lr=args.lr, width=args.d_width if s.key == "D" else None,
-                             batch_size=args.d_batch if s.key == "D" else None, compare_no_adv=args.compare_no_adv and s.correspondence,
+                             lr=args.lr, width=args.d_width if s.key in ("D", "MR") else None,
+                             batch_size=args.d_batch if s.key in ("D", "MR") else None, compare_no_adv=args.compare_no_adv and s.correspondence,
                              threads=args.threads, progress=False)
     run_maze_transfer(cfg)
 
@@ -149,10 +152,10 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
          f"Runs complete: {n_done}/{len(runs)}; summed run wall time {wall / 60:.1f} min "
          f"(this machine: CPU, torch threads {args.threads}).", "",
          "Scale: demos per goal per domain "
-         f"{args.demos or args.scale + ' (maze.collect: umaze 167, medium 40)'}; alignment "
+         f"{args.demos or args.scale + ' (maze.collect: umaze 167, medium 40, ant medium 20)'}; alignment "
          f"{args.align_epochs} epochs x at most {args.max_steps_per_epoch} steps, adaptation {args.adapt_epochs} "
-         f"epochs, lr {args.lr:g}, batch 256, width 256 (Maze2D: the paper preset; Maze-D: preset "
-         f"{args.preset_d or 'maze-d'} (Mish, tanh components) at width {args.d_width}, batch {args.d_batch} "
+         f"epochs, lr {args.lr:g}, batch 256, width 256 (Maze2D: the paper preset; Maze-D / MR: preset "
+         f"{args.preset_d or 'maze-d / maze-mr'} (Mish, tanh components) at width {args.d_width}, batch {args.d_batch} "
          f"instead of 512/512); "
          f"{args.goals} target goal(s) per maze ({', '.join(f'{k} {list(DEFAULT_TARGET_GOALS[k][:args.goals])}' for k in args.mazes.split(','))}), "
          f"seeds {args.seeds}, {args.episodes} zero-shot episodes each. Paper: ~10k trajectories, 20-40 epochs, "

@@ -1,17 +1,18 @@
 #!/usr/bin/env python
 """Train the Maze-MR ant's low-level walker with PPO (cleanrl's ppo_continuous_action, in one file).
 
-The learner is a +x walker (``maze.ant.AntWalkEnv``): the env turns its world so that the
-commanded grid direction is +x and switches the command every 100-300 steps, so one policy walks
-all four directions and learns the turns. The result is a small numpy-loadable file (default
+The learner walks a commanded heading at a fixed speed (``maze.ant.AntWalkEnv``): the env turns
+its world by the nearest quarter turn so that the heading is within 60 degrees of +x, and switches
+the command every 50-250 steps, so one policy walks every direction, steers, and learns the
+turns. The result is a small numpy-loadable file (default
 ``assets/ant_walker.npz``: observation normaliser + the actor's mean network) that
 ``maze.ant.AntWalker`` runs without torch.
 
     python scripts/train_ant_walker.py --total-steps 2000000 --out assets/ant_walker.npz
     python scripts/train_ant_walker.py --total-steps 20000 --out /tmp/walker.npz   # smoke run
 
-Progress (one line per update: steps, mean episode return and length, mean commanded velocity,
-steps/s) goes to stdout; ``--resume`` continues from the ``.pt`` written next to ``--out``.
+Progress (one line per update: steps, mean episode return and length, mean velocity along the
+command, mean tracking error, steps/s) goes to stdout; ``--resume`` continues from the ``.pt`` written next to ``--out``.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from maze.ant import ACTION_DIM, OBS_DIM, AntWalkEnv  # noqa: E402
+from maze.ant import ACTION_DIM, WALKER_OBS_DIM as OBS_DIM, AntWalkEnv  # noqa: E402
 
 
 @dataclass
@@ -52,6 +53,10 @@ class Args:
     max_grad_norm: float = 0.5
     hidden: int = 256
     """Units of the two hidden layers of actor and critic."""
+    init_logstd: float = -1.0
+    """Initial log std of the Gaussian policy. At cleanrl's 0 (std 1) the gear-150 ant jumps out of
+    its healthy height within ~25-100 steps (measured: random N(0, 1) actions, 5 episodes), and
+    PPO spent 250k steps without getting past that; at std 0.37 a random ant survives 1000 steps."""
     horizon: int = 1000
     """Episode length (AntMaze medium's horizon)."""
     seed: int = 0
@@ -85,13 +90,13 @@ def _layer(i: int, o: int, std: float = np.sqrt(2)) -> nn.Linear:
 
 
 class Agent(nn.Module):
-    def __init__(self, hidden: int):
+    def __init__(self, hidden: int, init_logstd: float = 0.0):
         super().__init__()
         self.critic = nn.Sequential(_layer(OBS_DIM, hidden), nn.Tanh(), _layer(hidden, hidden), nn.Tanh(),
                                     _layer(hidden, 1, 1.0))
         self.actor_mean = nn.Sequential(_layer(OBS_DIM, hidden), nn.Tanh(), _layer(hidden, hidden), nn.Tanh(),
                                         _layer(hidden, ACTION_DIM, 0.01))
-        self.actor_logstd = nn.Parameter(torch.zeros(1, ACTION_DIM))
+        self.actor_logstd = nn.Parameter(torch.full((1, ACTION_DIM), float(init_logstd)))
 
     def value(self, x: torch.Tensor) -> torch.Tensor:
         return self.critic(x).squeeze(-1)
@@ -118,7 +123,7 @@ def main(args: Args) -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     envs = [AntWalkEnv(horizon=args.horizon, seed=args.seed * 1000 + i) for i in range(args.num_envs)]
-    agent = Agent(args.hidden)
+    agent = Agent(args.hidden, args.init_logstd)
     opt = torch.optim.Adam(agent.parameters(), lr=args.lr, eps=1e-5)
     obs_rms, ret_rms = RunningMeanStd((OBS_DIM,)), RunningMeanStd(())
     out, ckpt = Path(args.out), Path(args.out).with_suffix(".pt")
@@ -143,7 +148,7 @@ def main(args: Args) -> None:
     while step < args.total_steps:
         frac = 1.0 - step / args.total_steps
         opt.param_groups[0]["lr"] = frac * args.lr
-        vel = []
+        vel, err = [], []
         for t in range(T):
             obs_rms.update(raw)
             x = torch.as_tensor(obs_rms.normalize(raw), dtype=torch.float32)
@@ -155,6 +160,7 @@ def main(args: Args) -> None:
                 o, r, term, trunc = env.step(action[i].numpy())
                 rewards[i], ep_ret[i], ep_len[i] = r, ep_ret[i] + r, ep_len[i] + 1
                 vel.append(env.commanded_velocity)
+                err.append(env.tracking_error)
                 if term or trunc:
                     finished.append((ep_ret[i], ep_len[i]))
                     ep_ret[i], ep_len[i] = 0.0, 0
@@ -197,9 +203,9 @@ def main(args: Args) -> None:
         sps = (step - start_step) / (time.time() - t0)
         print(f"step {step:>9d}  return {np.mean([r for r, _ in recent]) if recent else float('nan'):8.1f}  "
               f"length {np.mean([l for _, l in recent]) if recent else float('nan'):6.0f}  "
-              f"velocity {np.mean(vel):5.2f} m/s  {sps:5.0f} steps/s", flush=True)
+              f"velocity {np.mean(vel):5.2f} m/s  tracking error {np.mean(err):5.2f} m/s  {sps:5.0f} steps/s", flush=True)
         info = {"steps": step, "recent_return": float(np.mean([r for r, _ in recent])) if recent else None,
-                "mean_velocity": float(np.mean(vel)), "args": asdict(args)}
+                "mean_velocity": float(np.mean(vel)), "tracking_error": float(np.mean(err)), "args": asdict(args)}
         export(agent, obs_rms, out, info)
         torch.save({"agent": agent.state_dict(), "opt": opt.state_dict(), "obs_rms": obs_rms,
                     "ret_rms": ret_rms, "step": step}, ckpt)

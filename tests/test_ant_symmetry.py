@@ -94,12 +94,13 @@ def test_cached_matrices_equal_the_explicit_maps():
 
 
 def test_exported_walker_matches_the_trained_actor(tmp_path):
-    """The PPO script's export runs in numpy exactly as the torch actor's mean, in every direction."""
+    """The PPO script's export runs in numpy exactly as the torch actor's mean, and the walker is
+    equivariant: turn the ant and its heading by a quarter turn and its action turns with them."""
     import importlib.util
 
     import torch
 
-    from maze.ant import AntWalkEnv, AntWalker
+    from maze.ant import WALKER_OBS_DIM, AntWalkEnv, AntWalker, learner_input
 
     spec = importlib.util.spec_from_file_location(
         "train_ant_walker", Path(__file__).resolve().parents[1] / "scripts" / "train_ant_walker.py")
@@ -107,15 +108,47 @@ def test_exported_walker_matches_the_trained_actor(tmp_path):
     sys.modules[spec.name] = mod  # its dataclass looks its module up there
     spec.loader.exec_module(mod)
     torch.manual_seed(0)
-    agent, rms = mod.Agent(hidden=16), mod.RunningMeanStd((OBS_DIM,))
+    agent, rms = mod.Agent(hidden=16), mod.RunningMeanStd((WALKER_OBS_DIM,))
     env = AntWalkEnv(seed=0)
-    obs = np.stack([env.reset() for _ in range(6)])
-    rms.update(obs)
+    x = np.stack([env.reset() for _ in range(6)])
+    rms.update(x)
     mod.export(agent, rms, tmp_path / "w.npz", {"steps": 0})
     walker = AntWalker(tmp_path / "w.npz")
     with torch.no_grad():
-        expected = agent.actor_mean(torch.as_tensor(rms.normalize(obs), dtype=torch.float32)).numpy()
-    np.testing.assert_allclose(walker.learner_action(obs), np.clip(expected, -1, 1), atol=1e-5)
-    for k in range(4):  # act() = turn in, run, turn back
-        np.testing.assert_allclose(walker.act(rotate_obs(obs, k), k),
-                                   rotate_action(walker.learner_action(obs), k), atol=1e-9)
+        expected = agent.actor_mean(torch.as_tensor(rms.normalize(x), dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(walker.learner_action(x), np.clip(expected, -1, 1), atol=1e-5)
+
+    rng = np.random.default_rng(1)
+    quarter = np.array([[0.0, -1.0], [1.0, 0.0]])
+    for _ in range(5):
+        raw = rng.normal(size=OBS_DIM)
+        angle = rng.uniform(-np.pi, np.pi)
+        heading = np.array([np.cos(angle), np.sin(angle)])
+        walker.reset()
+        a = walker.act(raw, 3.0 * heading)  # any length: only the direction counts
+        k = quarter_turns_to(heading)
+        np.testing.assert_allclose(a, rotate_action(walker.learner_action(learner_input(raw, k, heading)), k),
+                                   atol=1e-12)
+        for j in range(4):
+            walker.reset()
+            turned = walker.act(rotate_obs(raw, j), heading @ np.linalg.matrix_power(quarter, j).T)
+            np.testing.assert_allclose(turned, rotate_action(a, j), atol=1e-9)
+
+
+def test_walker_keeps_its_turn_within_the_steering_range(tmp_path):
+    """Hysteresis: on a diagonal heading the walker does not relabel the legs back and forth."""
+    from maze.ant import MAX_STEER, WALKER_OBS_DIM, AntWalker
+
+    np.savez(tmp_path / "w.npz", obs_mean=np.zeros(WALKER_OBS_DIM), obs_var=np.ones(WALKER_OBS_DIM),
+             W0=np.zeros((ACTION_DIM, WALKER_OBS_DIM)), b0=np.zeros(ACTION_DIM), info=np.array("{}"))
+    walker = AntWalker(tmp_path / "w.npz")
+    assert walker.turn_for(np.array([1.0, 0.9])) == 0  # nearest is +x
+    assert walker.turn_for(np.array([0.9, 1.0])) == 0  # past the diagonal, still within MAX_STEER
+    steep = np.pi / 2 - (np.pi / 2 - MAX_STEER) / 2 + 0.2
+    assert walker.turn_for(np.array([np.cos(steep), np.sin(steep)])) == 1
+    walker.reset()
+    assert walker.turn_for(np.array([0.9, 1.0])) == 1
+    with pytest.raises(ValueError, match="not an ant walker"):
+        np.savez(tmp_path / "bad.npz", obs_mean=np.zeros(27), obs_var=np.ones(27), W0=np.zeros((8, 27)),
+                 b0=np.zeros(8), info=np.array("{}"))
+        AntWalker(tmp_path / "bad.npz")

@@ -45,8 +45,12 @@ def test_transforms_are_inverses_and_involutions():
     x = rng.normal(size=(5, 4))
     a = rng.uniform(-1, 1, size=(5, 2))
     for d in DOMAINS.values():
-        np.testing.assert_array_equal(d.obs_to_native(d.obs_from_native(x)), x)
-        np.testing.assert_array_equal(d.action_to_native(d.action_from_native(a)), a)
+        xd = rng.normal(size=(5, d.agent_def.obs_dim))
+        ad = rng.uniform(-1, 1, size=(5, d.agent_def.action_dim))
+        np.testing.assert_array_equal(d.obs_to_native(d.obs_from_native(xd)), xd)
+        np.testing.assert_array_equal(d.action_to_native(d.action_from_native(ad)), ad)
+    np.testing.assert_array_equal(get_domain("point-noinertia-swap").obs_from_native(x), x[:, [1, 0, 3, 2]])
+    np.testing.assert_array_equal(get_domain("ant").obs_from_native(xd), xd)
     swap = get_domain("point-swap")
     np.testing.assert_array_equal(swap.obs_from_native(x), x[:, [1, 0, 3, 2]])
     np.testing.assert_array_equal(swap.obs_from_native(swap.obs_from_native(x)), x)
@@ -125,14 +129,12 @@ def test_reset_starts_elsewhere_and_success_is_the_envs():
 
 
 def test_bad_input_names_value_and_choices():
-    with pytest.raises(XRobotError, match=r"unknown setting 'X'.*O, OA, D"):
+    with pytest.raises(XRobotError, match=r"unknown setting 'X'.*O, OA, D, MR"):
         get_setting("X")
-    with pytest.raises(XRobotError, match=r"MR.*not available yet"):
-        get_setting("MR")
     with pytest.raises(XRobotError, match=r"unknown maze 'large'.*umaze, medium"):
         get_maze("large")
-    with pytest.raises(XRobotError, match=r"unknown domain 'ant'.*point"):
-        get_domain("ant")
+    with pytest.raises(XRobotError, match=r"unknown domain 'spider'.*point.*ant"):
+        get_domain("spider")
     with pytest.raises(XRobotError, match=r"goal id of maze 'umaze' 7.*0, 1, 2, 3, 4, 5, 6"):
         parse_goal("umaze", 7)
     with pytest.raises(XRobotError, match=r"free cell of maze 'umaze' \(2, 1\)"):
@@ -143,3 +145,31 @@ def test_bad_input_names_value_and_choices():
     assert parse_goals("medium", "all") == list(range(26))
     assert get_setting("oa").key == "OA"
     assert set(SETTINGS) >= {"O", "OA", "D", "MR"}
+
+
+def test_ant_domain_is_antmaze_with_the_papers_29_dims():
+    """The ant domain: AntMaze's own observation (x, y + 27, no contact forces), 4 m cells, the
+    point's +-0.25 m start/goal noise, success at 0.45 m, and a flipped ant ends its episode."""
+    env = MazeDomainEnv("umaze", "ant")
+    assert env.horizon == 700 and env.scale == 4.0 and env.dt == pytest.approx(0.05)
+    for c in free_cells("umaze"):
+        np.testing.assert_allclose(cell_center("umaze", c, env.scale), env.u.maze.cell_rowcol_to_xy(np.array(c)))
+    obs = env.reset(4, seed=3)
+    assert obs.shape == (29,) and env.domain.agent_def.obs_dim == 29
+    assert np.all(np.abs(env.goal - cell_center("umaze", env.goal_cell, 4.0)) <= 0.25 + 1e-9)
+    assert np.all(np.abs(obs[:2] - cell_center("umaze", env.start_cell, 4.0)) <= 0.25 + 1e-9)
+    obs, success, done = env.step(np.zeros(8))
+    gym_obs = env.u._get_obs(env.u.ant_env._get_obs())  # what AntMaze itself reports
+    np.testing.assert_allclose(obs, np.concatenate([gym_obs["achieved_goal"], gym_obs["observation"]]))
+    assert not success and not done and not env.fell
+    with pytest.raises(XRobotError, match="ant actions are 8-D"):
+        env.step(np.zeros(2))
+    env.data.qpos[:2] = env.goal + np.array([0.0, 0.44])
+    assert env.step(np.zeros(8))[1:] == (True, True)
+    env.reset(4, seed=3)
+    env.data.qpos[2] = 1.5  # torso out of the healthy range (Ant-v5: 0.2-1.0 m)
+    _, success, done = env.step(np.zeros(8))
+    assert env.fell and done and not success
+    layout = env.obs_dict(obs)
+    assert [v.shape[-1] for v in layout.values()] == [2, 13, 14]
+    env.close()

@@ -103,16 +103,23 @@ def test_gama_config_matches_the_method_budget():
     assert g.lr == 1e-4  # GAMA's own (App. C.4), not the Maze-D preset's 2e-4
 
 
-def test_bad_input_names_value_and_choices(capsys, tmp_path):
+def test_bad_input_names_value_and_choices(capsys, tmp_path, monkeypatch):
+    from maze.experts import default_walker
+
     with pytest.raises(XRobotError, match=r"unknown method 'dail'; valid choices: ours, ours-s, gama"):
         MazeTransferConfig(method="dail").validate()
     with pytest.raises(XRobotError, match=r"unknown setting 'Q'"):
         MazeTransferConfig(setting="Q").validate()
     with pytest.raises(XRobotError, match=r"free cell of maze 'medium' \(3, 1\)"):
         MazeTransferConfig(maze="medium", target_goal="3,1").validate()
-    assert maze_main(["maze", "transfer", "--setting", "MR", "--out", str(tmp_path / "r")]) == 2
+    monkeypatch.setenv("XROBOT_ANT_WALKER", str(tmp_path / "no_walker.npz"))
+    default_walker.cache_clear()
+    assert maze_main(["maze", "transfer", "--setting", "MR", "--data-dir", str(tmp_path / "d"),
+                      "--out", str(tmp_path / "r")]) == 2
+    default_walker.cache_clear()
     err = capsys.readouterr().err
-    assert "MR" in err and "not available yet" in err and "O, OA, D" in err
+    assert "no ant walker at" in err and "no_walker.npz" in err and "train_ant_walker.py" in err
+    assert not (tmp_path / "d").exists() or not any((tmp_path / "d").iterdir())  # nothing collected
     assert maze_main(["maze", "collect", "--maze", "large", "--domain", "point"]) == 2
     assert "unknown maze 'large'; valid choices: umaze, medium" in capsys.readouterr().err
     assert maze_main(["maze", "evaluate", str(tmp_path / "nothing")]) == 2
