@@ -290,7 +290,10 @@ class AntWalker:
         """The network on ``learner_input``: ``[..., 29] -> [..., 8]`` in the learner's frame."""
         x = np.clip((x_in - self.obs_mean) / np.sqrt(self.obs_var + 1e-8), -10, 10)
         for i, (w, b) in enumerate(self.layers):
-            x = x @ w.T + b
+            # einsum's own loop, not BLAS: for one 256-wide row per step, OpenBLAS's threads cost
+            # ~6 ms a call on this 2-core machine when the other core is busy (measured with
+            # cProfile during collection), against ~0.05 ms here
+            x = np.einsum("...i,oi->...o", x, w) + b
             if i < len(self.layers) - 1:
                 x = np.tanh(x)
         return np.clip(x, -1.0, 1.0)

@@ -27,8 +27,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     from maze.transfer import METHODS
 
     settings, mazes = ", ".join(available_settings()), ", ".join(MAZES)
-    p = subparsers.add_parser("maze", help="the paper's D4RL maze experiments (Maze2D-O/OA, Maze-D)",
-                              description="Maze experiments on gymnasium-robotics PointMaze: collect "
+    p = subparsers.add_parser("maze", help="the paper's D4RL maze experiments (Maze2D-O/OA, Maze-D, Maze-MR)",
+                              description="Maze experiments on gymnasium-robotics PointMaze and AntMaze: collect "
                                           "demos, transfer zero-shot between domains, evaluate.")
     sub = p.add_subparsers(dest="maze_command", required=True, metavar="SUBCOMMAND")
 
@@ -171,12 +171,13 @@ def _cmd_expert(args) -> int:
 
     mazes = [get_maze(m.strip()).name for m in args.maze.split(",")]
     domains = [get_domain(d.strip()).name for d in args.domain.split(",")]
-    print(f"{'maze':<8} {'domain':<16} {'episodes':>8} {'success':>8} {'mean steps':>10} {'max':>5} {'steps/s':>8}")
+    print(f"{'maze':<8} {'domain':<20} {'episodes':>8} {'success':>8} {'fell':>5} {'mean steps':>10} {'max':>5} "
+          f"{'steps/s':>8}")
     for m in mazes:
         for d in domains:
             r = measure_expert(m, d, args.episodes, args.seed)
-            print(f"{m:<8} {d:<16} {r['episodes']:>8} {r['success_rate']:>8.1%} {r['mean_steps']:>10.1f} "
-                  f"{r['max_steps']:>5} {r['steps_per_s']:>8.0f}")
+            print(f"{m:<8} {d:<20} {r['episodes']:>8} {r['success_rate']:>8.1%} {r['fell']:>5} "
+                  f"{r['mean_steps']:>10.1f} {r['max_steps']:>5} {r['steps_per_s']:>8.0f}", flush=True)
     return 0
 
 
