@@ -205,10 +205,17 @@ class AntWalkEnv:
     Reward per step: ``TARGET_SPEED - |v - TARGET_SPEED * heading|`` (velocity tracking: no gain
     from going faster than the corridor allows) + 1 (alive) - 0.5 |a|^2 (Ant-v5's control cost).
     The episode ends when the torso leaves ``HEALTHY_Z`` (flipped) or after ``horizon`` steps.
+
+    ``reward="progress"`` instead pays the speed along the heading up to ``speed`` (Ant-v5's forward
+    reward, capped) minus half the sideways speed; ``steer`` (radians) bounds theta (0: the four
+    grid directions only, the paper's "one cell up, down, left or right").
     """
 
+    REWARDS = ("tracking", "progress")
+
     def __init__(self, horizon: int = 1000, switch_every: tuple[int, int] | None = (50, 250),
-                 reset_noise: float = 0.1, seed: int = 0):
+                 reset_noise: float = 0.1, seed: int = 0, steer: float = MAX_STEER,
+                 reward: str = "tracking", speed: float = TARGET_SPEED):
         import mujoco
 
         self._mj = mujoco
@@ -220,6 +227,11 @@ class AntWalkEnv:
         self.k, self.t, self._next_switch = 0, 0, None
         self.heading = DIRECTIONS[0]
         self.tracking_error = 0.0
+        if reward not in self.REWARDS:
+            raise ValueError(f"unknown reward {reward!r}; valid choices: {', '.join(self.REWARDS)}")
+        if not 0.0 <= steer <= MAX_STEER:
+            raise ValueError(f"steer {steer!r} outside 0..{MAX_STEER:.3f} rad")
+        self.steer, self.reward_kind, self.speed = float(steer), reward, float(speed)
 
     def _raw_obs(self) -> np.ndarray:
         return np.concatenate([self.data.qpos[2:], self.data.qvel]).astype(np.float64)
@@ -229,7 +241,7 @@ class AntWalkEnv:
 
     def _new_command(self) -> None:
         self.k = int(self.rng.integers(4))
-        theta = np.pi / 2 * self.k + self.rng.uniform(-MAX_STEER, MAX_STEER)
+        theta = np.pi / 2 * self.k + (self.rng.uniform(-self.steer, self.steer) if self.steer else 0.0)
         self.heading = np.array([np.cos(theta), np.sin(theta)])
         self._next_switch = (None if self.switch_every is None
                              else self.t + int(self.rng.integers(*self.switch_every)))
@@ -255,8 +267,13 @@ class AntWalkEnv:
         self.t += 1
         velocity = (self.data.qpos[:2] - xy) / self.dt
         self.commanded_velocity = float(velocity @ self.heading)  # m/s along the command
-        self.tracking_error = float(np.linalg.norm(velocity - TARGET_SPEED * self.heading))
-        reward = TARGET_SPEED - self.tracking_error + 1.0 - CTRL_COST * float(np.square(a).sum())
+        self.tracking_error = float(np.linalg.norm(velocity - self.speed * self.heading))
+        if self.reward_kind == "tracking":
+            task = self.speed - self.tracking_error
+        else:
+            sideways = abs(float(velocity @ np.array([-self.heading[1], self.heading[0]])))
+            task = min(self.commanded_velocity, self.speed) - 0.5 * sideways
+        reward = task + 1.0 - CTRL_COST * float(np.square(a).sum())
         z = self.data.qpos[2]
         terminated = not (HEALTHY_Z[0] <= z <= HEALTHY_Z[1]) or not np.isfinite(self.data.qpos).all()
         if self._next_switch is not None and self.t >= self._next_switch:
@@ -281,6 +298,10 @@ class AntWalker:
             raise ValueError(f"{path}: not an ant walker ({self.layers[0][0].shape[1]} inputs, "
                              f"{self.layers[-1][0].shape[0]} outputs; expected {WALKER_OBS_DIM}, {ACTION_DIM})")
         self.k: int | None = None
+        #: the steering range it was trained on (0: grid directions only); it keeps its quarter turn
+        #: while the heading is within max(steer, 55 deg) of it, so a diagonal does not flip it
+        self.steer = float(np.deg2rad(self.info.get("args", {}).get("steer_deg", np.rad2deg(MAX_STEER))))
+        self.keep = max(self.steer, float(np.deg2rad(55.0)))
 
     def reset(self) -> None:
         """Forget the quarter turn in use (call at the start of an episode)."""
@@ -302,7 +323,7 @@ class AntWalker:
         h = np.asarray(heading, dtype=np.float64)
         if self.k is not None:
             u = h @ _rot2(-self.k).T
-            if u[0] > 0 and abs(np.arctan2(u[1], u[0])) <= MAX_STEER:
+            if u[0] > 0 and abs(np.arctan2(u[1], u[0])) <= self.keep:
                 return self.k
         self.k = quarter_turns_to(h)
         return self.k
@@ -312,4 +333,6 @@ class AntWalker:
         h = np.asarray(heading, dtype=np.float64)
         h = h / max(np.linalg.norm(h), 1e-9)
         k = self.turn_for(h)
+        angle = np.clip(np.arctan2(*(h @ _rot2(-k).T)[::-1]), -self.steer, self.steer)  # in k's frame
+        h = np.array([np.cos(angle), np.sin(angle)]) @ _rot2(k).T
         return rotate_action(self.learner_action(learner_input(obs, k, h)), k)

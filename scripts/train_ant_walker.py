@@ -57,6 +57,15 @@ class Args:
     """Initial log std of the Gaussian policy. At cleanrl's 0 (std 1) the gear-150 ant jumps out of
     its healthy height within ~25-100 steps (measured: random N(0, 1) actions, 5 episodes), and
     PPO spent 250k steps without getting past that; at std 0.37 a random ant survives 1000 steps."""
+    steer_deg: float = 60.0
+    """Steering range of the command either side of the grid direction (0: the four directions)."""
+    reward: str = "tracking"
+    """``tracking`` (hold the commanded velocity) or ``progress`` (capped speed along the heading)."""
+    speed: float = 1.5
+    """Target / cap speed of the reward (m/s)."""
+    switch_min: int = 50
+    switch_max: int = 250
+    """Command switches every switch_min..switch_max steps."""
     horizon: int = 1000
     """Episode length (AntMaze medium's horizon)."""
     seed: int = 0
@@ -122,7 +131,9 @@ def export(agent: Agent, obs_rms: RunningMeanStd, path: Path, info: dict) -> Non
 def main(args: Args) -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    envs = [AntWalkEnv(horizon=args.horizon, seed=args.seed * 1000 + i) for i in range(args.num_envs)]
+    envs = [AntWalkEnv(horizon=args.horizon, seed=args.seed * 1000 + i, steer=np.deg2rad(args.steer_deg),
+                       reward=args.reward, speed=args.speed, switch_every=(args.switch_min, args.switch_max))
+            for i in range(args.num_envs)]
     agent = Agent(args.hidden, args.init_logstd)
     opt = torch.optim.Adam(agent.parameters(), lr=args.lr, eps=1e-5)
     obs_rms, ret_rms = RunningMeanStd((OBS_DIM,)), RunningMeanStd(())
