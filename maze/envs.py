@@ -220,8 +220,13 @@ class MazeDomainEnv:
 
     @property
     def fell(self) -> bool:
-        """The ant's torso is outside its healthy height range (always False for the point)."""
-        return self.is_ant and not ANT_HEALTHY_Z[0] <= float(self.data.qpos[2]) <= ANT_HEALTHY_Z[1]
+        """The ant's torso is outside its healthy height range, or upside down (on its back at a
+        healthy-looking 0.27 m, it never gets up); always False for the point."""
+        if not self.is_ant:
+            return False
+        w, x, y, z = self.data.qpos[3:7]
+        upside_down = 1.0 - 2.0 * (x * x + y * y) < 0.0  # the torso's z axis points down
+        return upside_down or not ANT_HEALTHY_Z[0] <= float(self.data.qpos[2]) <= ANT_HEALTHY_Z[1]
 
     def obs(self) -> np.ndarray:
         return self.domain.obs_from_native(self.native_obs())

@@ -9,8 +9,7 @@
   waypoint, so it never overshoots.
 - Ant: the learned walker (:class:`maze.ant.AntWalker`, PPO, shipped as ``assets/ant_walker.npz``)
   walks the heading ``waypoint - pos`` at its trained speed; it moves on to the next waypoint
-  ``ANT_SWITCH_DIST`` (m) before reaching a cell centre, so it cuts into the next corridor instead of
-  stopping on the corner (the corridors are 4 m wide). This is the paper's "PPO agent that moves
+  ``ANT_SWITCH_AHEAD`` (m) before reaching a cell centre along the path (see :class:`AntExpert`). This is the paper's "PPO agent that moves
   one square up, down, left or right, composed with BFS" (App. C.2), with steering.
 
 Waypoints are the centres of the BFS path's cells after the start cell, ending in the goal cell's
@@ -39,7 +38,7 @@ __all__ = ["bfs_path", "WaypointExpert", "AntExpert", "expert_for", "run_expert_
 
 SWITCH_DIST = 0.1
 P_GAIN, D_GAIN = 10.0, -1.0
-ANT_SWITCH_DIST = 1.0
+ANT_SWITCH_AHEAD = 0.3
 #: The shipped ant walker (``scripts/train_ant_walker.py``'s export); ``XROBOT_ANT_WALKER`` overrides.
 DEFAULT_WALKER = Path(__file__).resolve().parents[1] / "assets" / "ant_walker.npz"
 
@@ -98,18 +97,32 @@ def default_walker(path: str | None = None):
 
 
 class AntExpert:
-    """BFS over cells, then the walker along the heading to the next cell centre (ant's native obs)."""
+    """BFS over cells, then the walker along the heading to the next cell centre (ant's native obs).
 
-    def __init__(self, maze: str, start_cell, goal_cell, scale: float, walker=None):
+    It moves on to the next waypoint once it is within ``ANT_SWITCH_AHEAD`` m of the current one
+    *along the path* (whatever its sideways offset), so it turns near the corner's centre, away
+    from the walls (turning 1 m early put its legs on the outer wall, and wall contact is what
+    flips it), and never circles a waypoint it passed off-centre. The last waypoint is the
+    episode's goal point when ``goal`` is given (the expert is privileged; the learned policies
+    are not given it): a four-direction walker at 1.4 m/s circles a point at ~0.5 m, and the cell
+    centre can be 0.35 m from the goal, against a 0.45 m success radius."""
+
+    def __init__(self, maze: str, start_cell, goal_cell, scale: float, walker=None, goal=None):
         path = bfs_path(maze, start_cell, goal_cell)
-        self.waypoints = [cell_center(maze, c, scale) for c in path[1:]] or [cell_center(maze, goal_cell, scale)]
+        centres = [cell_center(maze, c, scale) for c in path]
+        self.waypoints = centres[1:] or [centres[0]]
+        self.directions = [b - a for a, b in zip(centres, centres[1:])] or [np.zeros(2)]
+        self.directions = [d / max(np.linalg.norm(d), 1e-9) for d in self.directions]
+        if goal is not None:
+            self.waypoints[-1] = np.asarray(goal, dtype=np.float64)
         self.k = 0
         self.walker = walker or default_walker()
         self.walker.reset()
 
     def act(self, native_obs: np.ndarray) -> np.ndarray:
         pos = native_obs[:2]
-        if self.k < len(self.waypoints) - 1 and np.linalg.norm(self.waypoints[self.k] - pos) < ANT_SWITCH_DIST:
+        while self.k < len(self.waypoints) - 1 and \
+                (self.waypoints[self.k] - pos) @ self.directions[self.k] < ANT_SWITCH_AHEAD:
             self.k += 1
         return self.walker.act(native_obs[2:], self.waypoints[self.k] - pos)
 
@@ -117,7 +130,7 @@ class AntExpert:
 def expert_for(env: MazeDomainEnv):
     """The expert of ``env``'s current episode (call after ``env.reset``)."""
     if env.is_ant:
-        return AntExpert(env.maze.name, env.start_cell, env.goal_cell, env.scale)
+        return AntExpert(env.maze.name, env.start_cell, env.goal_cell, env.scale, goal=env.goal)
     return WaypointExpert(env.maze.name, env.start_cell, env.goal_cell,
                           inertia=env.domain.dynamics == "force")
 

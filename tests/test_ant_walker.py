@@ -16,7 +16,7 @@ def walker():
     return default_walker(str(DEFAULT_WALKER))
 
 
-@pytest.mark.parametrize("angle_deg", [0, 100, 225])
+@pytest.mark.parametrize("angle_deg", [0, 90, 180, 270])  # the grid directions a maze path uses
 def test_walker_walks_the_commanded_heading(walker, angle_deg):
     env = AntWalkEnv(switch_every=None, seed=1)
     env.reset()
