@@ -47,7 +47,7 @@ METHODS = ("ours", "ours-s", "gama")
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--settings", default="O,OA,D")
+    p.add_argument("--settings", default="O,OA,D,MR")
     p.add_argument("--mazes", default="umaze,medium")
     p.add_argument("--methods", default="ours,ours-s,gama")
     p.add_argument("--goals", type=int, default=1, help="how many of the 3 fixed target goals per maze")
