@@ -88,7 +88,9 @@ def env_args(maze: str, domain: str) -> dict:
     m, d = get_maze(maze), get_domain(domain)
     a = m.for_agent(d.agent)
     return {"env_name": a.env_id, "type": "gymnasium-robotics",
-            "env_kwargs": {"continuing_task": False, "max_episode_steps": a.horizon},
+            "env_kwargs": {"continuing_task": False, "max_episode_steps": a.horizon,
+                           # the ant's 29-D observation (see maze.envs)
+                           **({"include_cfrc_ext_in_observation": False} if d.agent == "ant" else {})},
             "xrobot_maze": {"maze": m.name, "domain": d.to_dict(), "horizon": a.horizon, "cell_size": a.scale,
                             "velocity_scale": VELOCITY_SCALE if d.dynamics == "velocity" else None,
                             "cells": [list(c) for c in free_cells(m.name)]}}
