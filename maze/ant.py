@@ -197,6 +197,9 @@ def learner_input(obs: np.ndarray, k: int, heading: np.ndarray) -> np.ndarray:
 class AntWalkEnv:
     """The maze's ant on open floor, rewarded for walking a commanded heading at ``TARGET_SPEED``.
 
+    Defaults: the shipped walker's recipe (``reward="progress"``, ``steer=0``, switches every
+    100-300 steps); the steerable ``reward="tracking"`` variant is described first.
+
     A command is a world heading ``R(k * 90 deg + theta) x`` with ``k`` in 0-3 and
     ``|theta| <= MAX_STEER``. The learner sees the world turned by ``-k`` (``learner_input``) and its
     action is turned back by ``+k``; by the symmetry above this is exactly a learner that only ever
@@ -213,9 +216,9 @@ class AntWalkEnv:
 
     REWARDS = ("tracking", "progress")
 
-    def __init__(self, horizon: int = 1000, switch_every: tuple[int, int] | None = (50, 250),
-                 reset_noise: float = 0.1, seed: int = 0, steer: float = MAX_STEER,
-                 reward: str = "tracking", speed: float = TARGET_SPEED):
+    def __init__(self, horizon: int = 1000, switch_every: tuple[int, int] | None = (100, 300),
+                 reset_noise: float = 0.1, seed: int = 0, steer: float = 0.0,
+                 reward: str = "progress", speed: float = TARGET_SPEED):
         import mujoco
 
         self._mj = mujoco
@@ -284,8 +287,10 @@ class AntWalkEnv:
 class AntWalker:
     """A trained walker (``scripts/train_ant_walker.py``'s ``.npz``) that walks any heading:
     ``act(obs, heading)`` picks the quarter turn ``k`` nearest the heading (keeping the previous
-    one while it is within ``MAX_STEER``: no relabelling back and forth on a diagonal), runs the
-    actor's mean network on ``learner_input`` (numpy only, deterministic) and turns the action back.
+    one while the heading is within max(trained steering, 55 deg) of it: no relabelling back and
+    forth on a diagonal), clips the heading to the steering range it was trained on (0: the grid
+    direction itself), runs the actor's mean network on ``learner_input`` (numpy only,
+    deterministic) and turns the action back.
     """
 
     def __init__(self, path: str | Path):

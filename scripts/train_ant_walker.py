@@ -1,12 +1,13 @@
 #!/usr/bin/env python
 """Train the Maze-MR ant's low-level walker with PPO (cleanrl's ppo_continuous_action, in one file).
 
-The learner walks a commanded heading at a fixed speed (``maze.ant.AntWalkEnv``): the env turns
-its world by the nearest quarter turn so that the heading is within 60 degrees of +x, and switches
-the command every 50-250 steps, so one policy walks every direction, steers, and learns the
-turns. The result is a small numpy-loadable file (default
-``assets/ant_walker.npz``: observation normaliser + the actor's mean network) that
-``maze.ant.AntWalker`` runs without torch.
+The learner walks commanded grid directions (``maze.ant.AntWalkEnv``): the env turns its world
+by the command's quarter turn so that the learner only ever walks +x, and switches the command
+every 100-300 steps (turns and reversals, as on a maze path). The defaults are the recipe of the
+shipped ``assets/ant_walker.npz`` (``--reward progress --steer-deg 0``); ``--reward tracking
+--steer-deg 60`` is the steerable variant measured in maze/README.md (it plateaued at ~0.5 m/s).
+The result is a small numpy-loadable file (observation normaliser + the actor's mean network)
+that ``maze.ant.AntWalker`` runs without torch.
 
     python scripts/train_ant_walker.py --total-steps 2000000 --out assets/ant_walker.npz
     python scripts/train_ant_walker.py --total-steps 20000 --out /tmp/walker.npz   # smoke run
@@ -53,18 +54,19 @@ class Args:
     max_grad_norm: float = 0.5
     hidden: int = 256
     """Units of the two hidden layers of actor and critic."""
-    init_logstd: float = -1.0
+    init_logstd: float = -0.5
     """Initial log std of the Gaussian policy. At cleanrl's 0 (std 1) the gear-150 ant jumps out of
     its healthy height within ~25-100 steps (measured: random N(0, 1) actions, 5 episodes), and
-    PPO spent 250k steps without getting past that; at std 0.37 a random ant survives 1000 steps."""
-    steer_deg: float = 60.0
+    PPO spent 250k steps without getting past that; at std 0.37 a random ant survives 1000 steps
+    (the shipped walker used 0.6)."""
+    steer_deg: float = 0.0
     """Steering range of the command either side of the grid direction (0: the four directions)."""
-    reward: str = "tracking"
+    reward: str = "progress"
     """``tracking`` (hold the commanded velocity) or ``progress`` (capped speed along the heading)."""
     speed: float = 1.5
     """Target / cap speed of the reward (m/s)."""
-    switch_min: int = 50
-    switch_max: int = 250
+    switch_min: int = 100
+    switch_max: int = 300
     """Command switches every switch_min..switch_max steps."""
     horizon: int = 1000
     """Episode length (AntMaze medium's horizon)."""
