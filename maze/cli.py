@@ -46,6 +46,7 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--data-dir", default="data/maze")
     c.add_argument("--out", default=None, help="output file (only with --domain)")
     c.add_argument("--video", type=int, default=0, metavar="N", help="videos of the first N demos")
+    c.add_argument("--expert-noise", type=float, default=None, metavar="STD", help="DART noise std on the executed expert action, recorded clean (default: ant 0.1, point 0)")
     c.add_argument("--no-progress", action="store_true")
     c.set_defaults(func=_cmd_collect)
 
@@ -69,6 +70,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     t.add_argument("--no-video", action="store_true")
     t.add_argument("--out", default=None, help="run directory (default runs/maze/<name>)")
     t.add_argument("--data-dir", default="data/maze")
+    t.add_argument("--expert-noise", type=float, default=None, metavar="STD",
+                   help="the demos' expert action noise (both domains; default: ant 0.1, point 0)")
     t.add_argument("--device", default="auto", help="auto, cpu or cuda")
     t.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     t.add_argument("--preset", default=None, help="AlignConfig preset (default: the setting's)")
@@ -104,6 +107,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     x.add_argument("--domain", default="point,point-noinertia")
     x.add_argument("--episodes", type=int, default=100)
     x.add_argument("--seed", type=int, default=0)
+    x.add_argument("--expert-noise", type=float, default=0.0, metavar="STD",
+                   help="DART noise on the executed action (default 0)")
     x.set_defaults(func=_cmd_expert)
     return p
 
@@ -120,13 +125,14 @@ def _cmd_collect(args) -> int:
         results = [collect(MazeCollectConfig(maze=args.maze, domain=args.domain, goals=args.goals,
                                              episodes=args.episodes, scale=args.scale, seed=args.seed,
                                              out=args.out, data_dir=args.data_dir, video=args.video,
+                                             action_noise=args.expert_noise,
                                              progress=not args.no_progress))]
     else:
         if args.goals != "all":
             raise XRobotError("--goals works with --domain; --setting collects every goal")
         results = collect_setting(args.setting, args.maze, episodes=args.episodes, scale=args.scale,
                                   seed=args.seed, data_dir=args.data_dir, progress=not args.no_progress,
-                                  video=args.video)
+                                  video=args.video, action_noise=args.expert_noise)
     for r in results:
         print(r.summary())
     return 130 if any(r.interrupted for r in results) else 0
@@ -144,7 +150,8 @@ def _cmd_transfer(args) -> int:
     base.update({k: v for k, v in given.items() if v is not None})
     cfg = MazeTransferConfig(setting=args.setting, maze=args.maze, method=args.method,
                              target_goal=args.target_goal, lam=args.lam, seed=args.seed, out=args.out,
-                             data_dir=args.data_dir, device=args.device, threads=args.threads,
+                             data_dir=args.data_dir, expert_noise=args.expert_noise,
+                             device=args.device, threads=args.threads,
                              preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
                              compare_no_adv=args.compare_no_adv, score=not args.no_score,
                              picture=not args.no_picture, embedding=args.embedding,
@@ -175,7 +182,7 @@ def _cmd_expert(args) -> int:
           f"{'steps/s':>8}")
     for m in mazes:
         for d in domains:
-            r = measure_expert(m, d, args.episodes, args.seed)
+            r = measure_expert(m, d, args.episodes, args.seed, action_noise=args.expert_noise)
             print(f"{m:<8} {d:<20} {r['episodes']:>8} {r['success_rate']:>8.1%} {r['fell']:>5} "
                   f"{r['mean_steps']:>10.1f} {r['max_steps']:>5} {r['steps_per_s']:>8.0f}", flush=True)
     return 0

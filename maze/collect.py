@@ -47,11 +47,20 @@ from xrobot.data.hdf5 import DemoFile, DemoWriter, Episode, TaskStats
 from xrobot.envs.layout import StateLayout
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["SCALES", "demos_per_goal", "MazeCollectConfig", "MazeCollectResult", "collect",
+__all__ = ["SCALES", "DEFAULT_ACTION_NOISE", "default_action_noise", "demos_per_goal", "MazeCollectConfig", "MazeCollectResult", "collect",
            "collect_setting", "default_demo_path", "episode_seed", "domain_layout", "env_args",
            "check_demo_file"]
 
 SCALES = ("paper", "small", "tiny")
+#: Default DART action noise of each agent's expert (``maze.experts.run_expert_episode``). The
+#: ant's gait is cloned only if its demos show recoveries; 0.1 per torque keeps the expert at
+#: ~93 % on umaze (40 episodes: 0.0 -> 98 %, 0.1 -> 93 %, 0.2 -> 80 %, 0.3 -> 60 %, mostly by
+#: flipping). The point's waypoint expert needs none (D4RL's maze2d data has none either).
+DEFAULT_ACTION_NOISE = {"point": 0.0, "ant": 0.1}
+
+
+def default_action_noise(domain: str) -> float:
+    return DEFAULT_ACTION_NOISE.get(get_domain(domain).agent, 0.0)
 PAPER_TRAJECTORIES = 10_000
 #: App. C.2: Maze-MR's medium maze had ~5k trajectories (umaze and the point settings ~10k).
 PAPER_TRAJECTORIES_ANT = {"umaze": 10_000, "medium": 5_000}
@@ -83,8 +92,9 @@ def domain_layout(domain: str) -> StateLayout:
     return StateLayout(a.obs_keys, a.obs_sizes)
 
 
-def env_args(maze: str, domain: str) -> dict:
-    """What rebuilds the env (stored as the file's ``env_args`` and in checkpoints)."""
+def env_args(maze: str, domain: str, action_noise: float | None = None) -> dict:
+    """What rebuilds the env (stored as the file's ``env_args`` and in checkpoints), and how its
+    expert was run (``expert_action_noise``; None: the domain's default)."""
     m, d = get_maze(maze), get_domain(domain)
     a = m.for_agent(d.agent)
     return {"env_name": a.env_id, "type": "gymnasium-robotics",
@@ -93,11 +103,19 @@ def env_args(maze: str, domain: str) -> dict:
                            **({"include_cfrc_ext_in_observation": False} if d.agent == "ant" else {})},
             "xrobot_maze": {"maze": m.name, "domain": d.to_dict(), "horizon": a.horizon, "cell_size": a.scale,
                             "velocity_scale": VELOCITY_SCALE if d.dynamics == "velocity" else None,
-                            "cells": [list(c) for c in free_cells(m.name)]}}
+                            "cells": [list(c) for c in free_cells(m.name)],
+                            "expert_action_noise": (default_action_noise(domain) if action_noise is None
+                                                    else float(action_noise))}}
 
 
-def check_demo_file(path: Path, maze: str, domain: str) -> None:
-    """Raise if an existing file holds another maze's or domain's demos."""
+def file_action_noise(info: dict) -> float:
+    """A file's expert action noise (files written before it was recorded had none)."""
+    return float(info.get("expert_action_noise", 0.0))
+
+
+def check_demo_file(path: Path, maze: str, domain: str, action_noise: float | None = None) -> None:
+    """Raise if an existing file holds another maze's or domain's demos, or demos collected with
+    another expert action noise (``None``: the domain's default), which must not be mixed."""
     if not Path(path).exists():
         return
     with DemoFile(path) as f:
@@ -106,6 +124,12 @@ def check_demo_file(path: Path, maze: str, domain: str) -> None:
     if have != (maze, domain):
         raise XRobotError(f"{str(path)!r} holds maze {have[0]!r} / domain {have[1]!r} demos, not "
                           f"{maze!r} / {domain!r}; choose another --out")
+    want = default_action_noise(domain) if action_noise is None else float(action_noise)
+    if not math.isclose(file_action_noise(info), want):
+        raise XRobotError(f"{str(path)!r} holds demos collected with expert action noise "
+                          f"{file_action_noise(info):g}, not {want:g}: pass --expert-noise "
+                          f"{file_action_noise(info):g} to use them, or another --out / --data-dir "
+                          f"(or delete the file) to collect new ones")
 
 
 @dataclass
@@ -125,6 +149,9 @@ class MazeCollectConfig:
     video: int = 0
     """Write videos of the first N kept demos (beside the file, ``<stem>_videos/``)."""
     video_size: int = 192
+    action_noise: float | None = None
+    """DART noise on the executed expert action (std per dimension; the clean action is recorded).
+    None: the agent's default (``DEFAULT_ACTION_NOISE``: ant 0.1, point 0)."""
     progress: bool = True
 
     def validate(self) -> "MazeCollectConfig":
@@ -139,6 +166,11 @@ class MazeCollectConfig:
             raise XRobotError(f"--episodes must be a non-negative integer, got {self.episodes!r}")
         if self.video < 0:
             raise XRobotError(f"--video must be >= 0, got {self.video}")
+        if self.action_noise is None:
+            self.action_noise = default_action_noise(self.domain)
+        if not (isinstance(self.action_noise, (int, float)) and 0 <= self.action_noise <= 1):
+            raise XRobotError(f"--expert-noise must be a number in [0, 1], got {self.action_noise!r}")
+        self.action_noise = float(self.action_noise)
         if self.out is None:
             self.out = str(default_demo_path(self.maze, self.domain, self.data_dir))
         return self
@@ -175,7 +207,7 @@ class MazeCollectResult:
 def _header(cfg: MazeCollectConfig) -> dict:
     layout = domain_layout(cfg.domain).to_json()
     return {S.FILE_ROBOT: cfg.domain, S.FILE_CONTROLLER: get_domain(cfg.domain).controller,
-            S.FILE_SEED: cfg.seed, S.ENV_ARGS: json.dumps(env_args(cfg.maze, cfg.domain)),
+            S.FILE_SEED: cfg.seed, S.ENV_ARGS: json.dumps(env_args(cfg.maze, cfg.domain, cfg.action_noise)),
             S.FILE_STATE_LAYOUT: layout, S.FILE_OBJECT_LAYOUT: layout, S.FILE_VERSION: __version__}
 
 
@@ -185,7 +217,7 @@ def collect(cfg: MazeCollectConfig) -> MazeCollectResult:
 
     cfg.validate()
     out = Path(cfg.out)
-    check_demo_file(out, cfg.maze, cfg.domain)
+    check_demo_file(out, cfg.maze, cfg.domain, cfg.action_noise)
     writer = DemoWriter(out, _header(cfg))
     env = MazeDomainEnv(cfg.maze, cfg.domain, render=cfg.video > 0, image_size=cfg.video_size)
     counts = writer.count_by_task()
@@ -204,7 +236,7 @@ def collect(cfg: MazeCollectConfig) -> MazeCollectResult:
             while need[k] > 0 and attempt < limit:
                 render = videos_done < cfg.video
                 ep = run_expert_episode(env, k, episode_seed(cfg.seed, cfg.domain, k, attempt),
-                                        render=render)
+                                        render=render, action_noise=cfg.action_noise)
                 result.steps += ep.length
                 rewards = np.zeros(ep.length, np.float32)
                 rewards[-1] = float(ep.success)
@@ -243,7 +275,7 @@ def collect(cfg: MazeCollectConfig) -> MazeCollectResult:
 def collect_setting(setting: str, maze: str, episodes: int | None = None, scale: str = "small",
                     seed: int = 0, data_dir: str = "data/maze", target_goal: int | None = None,
                     domains: list[str] | None = None, progress: bool = True,
-                    video: int = 0) -> list[MazeCollectResult]:
+                    video: int = 0, action_noise: float | None = None) -> list[MazeCollectResult]:
     """Collect both domains of ``setting``: the source on every goal, the target on every goal
     but ``target_goal`` (all goals when None, so one file serves every choice of target)."""
     s = get_setting(setting)
@@ -254,7 +286,8 @@ def collect_setting(setting: str, maze: str, episodes: int | None = None, scale:
             continue
         goals = [k for k in range(num_tasks(maze)) if role == "source" or k != target_goal]
         res = collect(MazeCollectConfig(maze=maze, domain=d, goals=goals, episodes=episodes, scale=scale,
-                                        seed=seed, data_dir=data_dir, progress=progress, video=video))
+                                        seed=seed, data_dir=data_dir, progress=progress, video=video,
+                                        action_noise=action_noise))
         results.append(res)
         if res.interrupted:
             break

@@ -150,10 +150,18 @@ class ExpertEpisode:
 
 
 def run_expert_episode(env: MazeDomainEnv, task: int, seed: int, start_cell=None,
-                       render: bool = False) -> ExpertEpisode:
-    """One expert episode in ``env``'s domain (domain-frame obs and actions are recorded)."""
+                       render: bool = False, action_noise: float = 0.0) -> ExpertEpisode:
+    """One expert episode in ``env``'s domain (domain-frame obs and actions are recorded).
+
+    ``action_noise`` > 0 runs DART-style noise injection (Laskey et al. 2017): the env executes
+    the expert's action plus N(0, action_noise^2) per dimension, clipped to [-1, 1], while the
+    *clean* expert action is recorded. Cloning then sees states a little off the expert's path
+    labelled with the expert's correction, which behavioural cloning of a gait needs: without it
+    the cloned ant drifts off the narrow set of states its demos cover and stops or flips. The
+    noise is drawn from ``seed``, so an episode stays a function of its seed."""
     obs = env.reset(task, seed, start_cell)
     expert = expert_for(env)
+    noise_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7,)))
     observations, actions, native, frames = [], [], [], []
     success = False
     for _ in range(env.horizon):
@@ -164,6 +172,8 @@ def run_expert_episode(env: MazeDomainEnv, task: int, seed: int, start_cell=None
             frames.append(env.render_frame())
         a = env.domain.action_from_native(expert.act(w))
         actions.append(a)
+        if action_noise > 0:
+            a = np.clip(a + noise_rng.normal(0.0, action_noise, np.shape(a)), -1.0, 1.0)
         obs, success, done = env.step(a)
         if done:
             break
@@ -173,14 +183,17 @@ def run_expert_episode(env: MazeDomainEnv, task: int, seed: int, start_cell=None
                          success, frames if render else None, fell=env.fell)
 
 
-def measure_expert(maze: str, domain: str, episodes: int = 100, seed: int = 0) -> dict:
-    """Success rate, steps per episode and simulation speed of the expert on random goal/start pairs."""
+def measure_expert(maze: str, domain: str, episodes: int = 100, seed: int = 0,
+                   action_noise: float = 0.0) -> dict:
+    """Success rate, steps per episode and simulation speed of the expert on random goal/start
+    pairs (with ``action_noise`` as in :func:`run_expert_episode`)."""
     env = MazeDomainEnv(maze, domain)
     rng = np.random.default_rng(seed)
     n = len(free_cells(maze))
     lengths, successes, fell, t0, steps = [], 0, 0, time.perf_counter(), 0
     for _ in range(episodes):
-        ep = run_expert_episode(env, int(rng.integers(n)), int(rng.integers(2**31 - 1)))
+        ep = run_expert_episode(env, int(rng.integers(n)), int(rng.integers(2**31 - 1)),
+                                action_noise=action_noise)
         successes += ep.success
         fell += ep.fell
         steps += ep.length
@@ -188,8 +201,8 @@ def measure_expert(maze: str, domain: str, episodes: int = 100, seed: int = 0) -
             lengths.append(ep.length)
     wall = time.perf_counter() - t0
     env.close()
-    return {"maze": maze, "domain": domain, "episodes": episodes, "success_rate": successes / episodes,
-            "fell": fell,
+    return {"maze": maze, "domain": domain, "episodes": episodes, "action_noise": action_noise,
+            "success_rate": successes / episodes, "fell": fell,
             "mean_steps": float(np.mean(lengths)) if lengths else float("nan"),
             "max_steps": int(np.max(lengths)) if lengths else 0, "steps_per_s": steps / wall,
             "seconds": wall}

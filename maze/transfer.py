@@ -73,6 +73,9 @@ class MazeTransferConfig:
     """Demos per goal per domain used (and collected when missing); None: from ``scale``."""
     scale: str = "small"
     """Data scale when ``demos`` is None: paper (~10k trajectories), small (~1k), tiny (5/goal)."""
+    expert_noise: float | None = None
+    """DART action noise of the experts whose demos are used (and collected when missing), one
+    value for both domains; None: each agent's default (``maze.collect.DEFAULT_ACTION_NOISE``)."""
     seed: int = 0
     """Seed of training and of the evaluation episodes."""
     episodes: int = 50
@@ -201,7 +204,8 @@ def _ensure_demos(cfg: MazeTransferConfig) -> dict[str, Path]:
         goals = list(range(num_tasks(cfg.maze))) if role == "source" else cfg.proxy_goals
         path = default_demo_path(cfg.maze, domain, cfg.data_dir)
         res = collect(MazeCollectConfig(maze=cfg.maze, domain=domain, goals=goals, episodes=cfg.demos,
-                                        seed=0, out=str(path), progress=cfg.progress))
+                                        seed=0, out=str(path), progress=cfg.progress,
+                                        action_noise=cfg.expert_noise))
         if res.interrupted:
             raise KeyboardInterrupt
         short = [k for k in goals if res.kept.get(k, 0) < cfg.demos]
@@ -526,7 +530,7 @@ def _run(cfg: MazeTransferConfig) -> dict:
                 "target_cell": list(cell_of(cfg.maze, cfg.target_goal)), "proxy_goals": cfg.proxy_goals,
                 "cells": [list(c) for c in free_cells(cfg.maze)],
                 "state_layouts": {s.source: layouts["source"].to_json(), s.target: layouts["target"].to_json()},
-                "env_args": {d: env_args(cfg.maze, d) for d in (s.source, s.target)},
+                "env_args": {d: env_args(cfg.maze, d, cfg.expert_noise) for d in (s.source, s.target)},
                 "transfer_config": asdict(cfg)}
         save(run.checkpoint, model, acfg, normalizers, meta)
         phases.append("checkpoint")

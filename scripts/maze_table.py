@@ -57,7 +57,8 @@ def parse_args(argv=None):
     p.add_argument("--align-epochs", type=int, default=30)
     p.add_argument("--max-steps-per-epoch", type=int, default=100)
     p.add_argument("--adapt-epochs", type=int, default=20)
-    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--lr", type=float, default=None,
+                   help="learning rate of every run (default: each preset's, paper 1e-4, maze-d/mr 2e-4)")
     p.add_argument("--preset-d", default=None,
                    help="preset for settings D and MR (default: the setting's, maze-d / maze-mr)")
     p.add_argument("--d-width", type=int, default=256,
@@ -91,11 +92,18 @@ def plan(args) -> list[dict]:
     return runs
 
 
-def run_one(args, r: dict) -> None:
-    from maze.transfer import MazeTransferConfig, run_maze_transfer
+#: Config fields that change a run's result: a complete run directory made with other values
+#: is not silently reused for this table (see ``check_reused``).
+RESULT_FIELDS = ("setting", "maze", "method", "target_goal", "lam", "demos", "seed", "episodes", "preset",
+                 "align_epochs", "adapt_epochs", "max_steps_per_epoch", "lr", "batch_size", "width",
+                 "expert_noise")
+
+
+def run_config(args, r: dict):
+    from maze.transfer import MazeTransferConfig
 
     s = get_setting(r["setting"])
-    cfg = MazeTransferConfig(setting=r["setting"], maze=r["maze"], method=r["method"], target_goal=r["goal"],
+    return MazeTransferConfig(setting=r["setting"], maze=r["maze"], method=r["method"], target_goal=r["goal"],
                              seed=r["seed"], scale=args.scale, demos=args.demos, episodes=args.episodes,
                              video=args.video, out=str(r["dir"]), data_dir=args.data_dir, device=args.device,
                              preset=args.preset_d if s.key in ("D", "MR") else None, align_epochs=args.align_epochs,
@@ -103,7 +111,25 @@ def run_one(args, r: dict) -> None:
                              lr=args.lr, width=args.d_width if s.key in ("D", "MR") else None,
                              batch_size=args.d_batch if s.key in ("D", "MR") else None, compare_no_adv=args.compare_no_adv and s.correspondence,
                              threads=args.threads, progress=False)
-    run_maze_transfer(cfg)
+
+
+def run_one(args, r: dict) -> None:
+    from maze.transfer import run_maze_transfer
+
+    run_maze_transfer(run_config(args, r))
+
+
+def check_reused(args, r: dict, metrics: dict) -> None:
+    """Exit with the differing fields if a complete run was made with other options than this
+    table's (e.g. another learning rate): resuming must not mix scales in one table."""
+    from dataclasses import asdict
+
+    want = asdict(run_config(args, r).validate())
+    have = metrics.get("config", {})
+    diff = [f"{k}: run {have.get(k)!r}, table {want[k]!r}" for k in RESULT_FIELDS if have.get(k) != want[k]]
+    if diff:
+        raise SystemExit(f"error: {r['dir']} is a complete run with other options ({'; '.join(diff)}); "
+                         f"use another --runs-dir or delete it")
 
 
 def load(r: dict) -> dict | None:
@@ -154,7 +180,7 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
          "Scale: demos per goal per domain "
          f"{args.demos or args.scale + ' (maze.collect: umaze 167, medium 40, ant medium 20)'}; alignment "
          f"{args.align_epochs} epochs x at most {args.max_steps_per_epoch} steps, adaptation {args.adapt_epochs} "
-         f"epochs, lr {args.lr:g}, batch 256, width 256 (Maze2D: the paper preset; Maze-D / MR: preset "
+         f"epochs, lr {args.lr or 'of the preset (paper 1e-4, maze-d / maze-mr 2e-4)'}, batch 256, width 256 (Maze2D: the paper preset; Maze-D / MR: preset "
          f"{args.preset_d or 'maze-d / maze-mr'} (Mish, tanh components) at width {args.d_width}, batch {args.d_batch} "
          f"instead of 512/512); "
          f"{args.goals} target goal(s) per maze ({', '.join(f'{k} {list(DEFAULT_TARGET_GOALS[k][:args.goals])}' for k in args.mazes.split(','))}), "
@@ -212,7 +238,9 @@ def main(argv=None) -> int:
     t0, new = time.time(), 0
     if not args.report_only:
         for r in runs:
-            if load(r) is not None:
+            m = load(r)
+            if m is not None:
+                check_reused(args, r, m)
                 continue
             if args.max_runs is not None and new >= args.max_runs:
                 break

@@ -66,3 +66,52 @@ def test_domains_get_unpaired_seeds_and_scales():
         MazeCollectConfig(scale="huge").validate()
     with pytest.raises(XRobotError, match=r"goal id of maze 'umaze' 9"):
         MazeCollectConfig(goals="0,9").validate()
+
+
+def test_expert_noise_is_executed_not_recorded(monkeypatch):
+    """DART: the env executes clip(expert + N(0, s^2)), the episode records the clean expert action,
+    and the noise is a function of the episode seed."""
+    from maze.envs import MazeDomainEnv
+    from maze.experts import run_expert_episode
+
+    env = MazeDomainEnv("umaze", "point")
+    calls = []
+    step = env.step
+    monkeypatch.setattr(env, "step", lambda a: (calls.append(np.array(a)), step(a))[1])
+    ep = run_expert_episode(env, 4, seed=123, start_cell=(1, 1), action_noise=0.3)
+    executed = np.array(calls)
+    assert executed.shape == ep.actions.shape and np.abs(executed).max() <= 1.0
+    rng = np.random.default_rng(np.random.SeedSequence(123, spawn_key=(7,)))
+    noise = rng.normal(0.0, 0.3, ep.actions.shape)
+    np.testing.assert_allclose(executed, np.clip(ep.actions + noise, -1, 1), atol=1e-6)
+    unclipped = np.abs(ep.actions + noise).max(axis=1) < 1
+    assert 0.2 < (executed - ep.actions)[unclipped].std() < 0.4
+    # deterministic per seed; without noise the executed action is the recorded one
+    again = run_expert_episode(env, 4, seed=123, start_cell=(1, 1), action_noise=0.3)
+    np.testing.assert_array_equal(again.actions, ep.actions)
+    calls.clear()
+    clean = run_expert_episode(env, 4, seed=123, start_cell=(1, 1))
+    np.testing.assert_allclose(np.array(calls), clean.actions, atol=1e-6)  # recorded as float32
+    env.close()
+
+
+def test_expert_noise_is_recorded_and_not_mixed(tmp_path):
+    from maze.collect import DEFAULT_ACTION_NOISE, default_action_noise
+
+    assert default_action_noise("ant") == DEFAULT_ACTION_NOISE["ant"] > 0
+    assert default_action_noise("point-swap") == 0.0
+    out = tmp_path / "umaze_point.hdf5"
+    collect(MazeCollectConfig(maze="umaze", domain="point", goals=[0], episodes=1, out=str(out),
+                              action_noise=0.2, progress=False))
+    with DemoFile(out) as f:
+        assert f.env_args["xrobot_maze"]["expert_action_noise"] == 0.2
+    # resuming with the same noise works; with another (here the default 0) is refused, file intact
+    collect(MazeCollectConfig(maze="umaze", domain="point", goals=[0], episodes=2, out=str(out),
+                              action_noise=0.2, progress=False))
+    with pytest.raises(XRobotError, match=r"expert action noise 0.2, not 0.*--expert-noise 0.2"):
+        collect(MazeCollectConfig(maze="umaze", domain="point", goals=[0], episodes=3, out=str(out),
+                                  progress=False))
+    with DemoFile(out) as f:
+        assert f.count_by_task() == {0: 2}
+    with pytest.raises(XRobotError, match=r"--expert-noise must be a number in \[0, 1\], got -0.1"):
+        MazeCollectConfig(maze="umaze", domain="point", action_noise=-0.1).validate()

@@ -89,3 +89,34 @@ def test_report_only_tabulates_finished_cells_and_runs_nothing(tmp_path, monkeyp
     text = (tmp_path / "table.md").read_text()
     assert "| ours-s:lam=0 | 0.50 +- 0.00 | 1 | 0/4: 0.50 | 0 | 1.00 +- 0.00 | 10 |" in text
     assert "tabulated from finished cells" in text
+
+
+def test_bc_reference_maze_mode_trains_on_several_goals(tmp_path):
+    import json
+
+    from maze.collect import MazeCollectConfig, collect
+
+    collect(MazeCollectConfig(maze="umaze", domain="point", goals="0,1", episodes=2,
+                              out=str(tmp_path / "umaze_point.hdf5"), progress=False))
+    bc = _load("bc_reference")
+    out = tmp_path / "bc.json"
+    assert bc.main(["--maze", "umaze", "--robot", "point", "--task", "0", "--train-tasks", "0,1",
+                    "--steps", "7", "--batch-size", "16", "--episodes", "1", "--data-dir", str(tmp_path),
+                    "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["maze"] == "umaze" and res["train_tasks"] == [0, 1] and res["episodes"] == 1
+    assert res["steps"] == 7 and 0.0 <= res["success_rate"] <= 1.0
+
+
+def test_maze_table_refuses_to_reuse_a_run_made_with_other_options(tmp_path):
+    import json
+    from dataclasses import asdict
+
+    table = _load("maze_table")
+    args = table.parse_args(["--settings", "O", "--mazes", "umaze", "--methods", "ours",
+                             "--runs-dir", str(tmp_path)])
+    (run,) = table.plan(args)
+    config = asdict(table.run_config(args, run).validate())
+    table.check_reused(args, run, {"config": config})  # the same options: reused
+    with pytest.raises(SystemExit, match=r"lr: run 0.0003, table None.*another --runs-dir"):
+        table.check_reused(args, run, {"config": {**config, "lr": 3e-4}})
