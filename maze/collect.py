@@ -20,6 +20,11 @@ attempt])``: deterministic, resumable (a rerun continues at the next attempt of 
 different per domain, so the two domains of a setting get *unpaired* demonstrations (different
 start cells and noise), as the method assumes.
 
+Experts run with DART action noise where the agent needs it (``DEFAULT_ACTION_NOISE``, recorded
+in ``env_args["xrobot_maze"]["expert_action_noise"]``): the executed action is the expert's plus
+Gaussian noise, the recorded one is the expert's, so cloning sees how the expert recovers. A file
+is only resumed with the noise it was started with.
+
 Scales (trajectories per goal; the paper has ~10k over the proxy tasks, App. C.2):
 ``paper`` 10000 / (goals - 1) per goal (umaze 1667, medium 400; the ant in medium 5000 / 25 =
 200, as in the paper's Maze-MR), ``small`` a tenth of that (167 / 40, ant medium 20), ``tiny`` 5

@@ -245,6 +245,10 @@ def test_balanced_batches_and_epoch_length():
     _, capped = trained_tiny(tiny_cfg(batch_size=40, max_steps_per_epoch=3), domains)
     assert capped["steps"] == [3, 3]
     assert set(capped) >= {"bc_loss", "adv_loss", "disc_loss", "disc_accuracy", "wall_s"}
+    # bc_loss is the mean of the domains' own BC losses, each logged
+    np.testing.assert_allclose(capped["bc_loss"], (np.array(capped["bc_loss_domain0"]) +
+                                                   np.array(capped["bc_loss_domain1"])) / 2, rtol=1e-5)
+    assert "bc_loss_domain2" not in capped
 
 
 def test_progress_callback_gets_every_epoch():

@@ -359,7 +359,9 @@ def _charts(metrics: dict) -> list[tuple[str, dict]]:
                        ("disc_loss", "alignment: discriminator loss"),
                        ("disc_accuracy", "alignment: discriminator accuracy")):
         if key in align_h:
-            out.append((title, {key: align_h[key]}))
+            # the BC chart also shows each domain's share (bc_loss_domain0 = source robot)
+            out.append((title, {k: v for k, v in align_h.items() if k == key or
+                                (key == "bc_loss" and k.startswith("bc_loss_domain"))}))
     if "bc_loss" in adapt_h:
         out.append(("adaptation: BC loss", {"bc_loss": adapt_h["bc_loss"]}))
     return out

@@ -100,7 +100,8 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
          domains' latents (per task with ``task_conditioned_disc``), and the discriminator, still
          trained in 2., only measures.
 
-    Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy, mmd_loss`` (means over the
+    Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy, mmd_loss`` and
+    ``bc_loss_domain<d>`` for each domain (``bc_loss`` is their mean), all means over the
     epoch's steps; accuracy is on each step's batch before the discriminator's update; the term
     not trained on is measured all the same, so runs of either kind report both), ``steps,
     samples, wall_s, samples_per_s`` (samples = state-action pairs through the model, all domains
@@ -137,7 +138,8 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
 
     for epoch in range(1, cfg.align_epochs + 1):
         start = time.perf_counter()
-        sums = torch.zeros(len(ALIGN_METRICS), device=device)  # summed on device: one sync/epoch
+        # summed on device (one sync per epoch): ALIGN_METRICS, then each domain's BC loss
+        sums = torch.zeros(len(ALIGN_METRICS) + len(tensors), device=device)
         for _ in range(steps):
             batch = [(t, torch.from_numpy(s.next()).to(device)) for t, s in zip(tensors, streams)]
             states = [t.states[i] for t, i in batch]
@@ -155,8 +157,9 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
 
             # 3. encoder + policy + decoder: imitate, and fool the discriminator.
             az = model.policy(z, tasks).split(per_domain)
-            bc = torch.stack([bc_loss(model.decode(a, t.domain, s), t.actions[i])
-                              for a, s, (t, i) in zip(az, states, batch)]).mean()
+            bc_per_domain = torch.stack([bc_loss(model.decode(a, t.domain, s), t.actions[i])
+                                         for a, s, (t, i) in zip(az, states, batch)])
+            bc = bc_per_domain.mean()
             # The term not trained on is still measured (without a graph), so lam=0 runs report
             # how separable their latents are, and either kind of run reports both terms.
             train_adv = cfg.lam > 0 and cfg.align_loss == "adversarial"
@@ -171,13 +174,15 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
             loss.backward()
             opt.step()
 
-            sums += torch.stack([bc.detach(), adv.detach(), d_loss.detach(),
-                                 discriminator_accuracy(logits, dom_ids), mmd.detach()])
+            sums += torch.cat([torch.stack([bc.detach(), adv.detach(), d_loss.detach(),
+                                            discriminator_accuracy(logits, dom_ids), mmd.detach()]),
+                               bc_per_domain.detach()])
         means = (sums / steps).tolist()
+        per_domain_bc = {f"bc_loss_domain{t.domain}": v for t, v in zip(tensors, means[len(ALIGN_METRICS):])}
         wall = time.perf_counter() - start
         samples = steps * per_domain * len(tensors)
         row = {"phase": "align", "epoch": epoch, "epochs": cfg.align_epochs,
-               **dict(zip(ALIGN_METRICS, means)), "steps": steps, "samples": samples,
+               **dict(zip(ALIGN_METRICS, means)), **per_domain_bc, "steps": steps, "samples": samples,
                "wall_s": wall, "samples_per_s": samples / wall}
         _finish_epoch(history, row, progress)
     return history
