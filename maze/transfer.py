@@ -100,6 +100,8 @@ class MazeTransferConfig:
     width: int | None = None
     """Override the preset's hidden width and latent size (e.g. 256 for Maze-D on a CPU)."""
     task_conditioned_disc: bool = True
+    disc_grad_penalty: float = 0.0
+    """R1 gradient penalty weight on the discriminator (``xrobot.align.AlignConfig``); 0: the paper."""
     score: bool = True
     """Compute the alignment score (settings with a known correspondence)."""
     score_steps: int = 1000
@@ -156,6 +158,7 @@ class MazeTransferConfig:
         overrides = dict(method="ours" if self.method == "gama" else self.method,
                          lam=self.lam if lam is None else lam, seed=self.seed,
                          device=self.device, task_conditioned_disc=self.task_conditioned_disc,
+                         disc_grad_penalty=self.disc_grad_penalty,
                          max_steps_per_epoch=self.max_steps_per_epoch)
         if self.align_epochs is not None:
             overrides["align_epochs"] = self.align_epochs

@@ -64,6 +64,8 @@ def parse_args(argv=None):
     p.add_argument("--d-width", type=int, default=256,
                    help="Maze-D / MR hidden width and latent size (presets: 512; 256 keeps a CPU run under ~4 min)")
     p.add_argument("--d-batch", type=int, default=256, help="Maze-D / MR batch size (presets: 512)")
+    p.add_argument("--disc-grad-penalty", type=float, default=0.0,
+                   help="R1 penalty weight on the discriminator (default 0, the paper's objective)")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--video", type=int, default=2)
     p.add_argument("--compare-no-adv", action="store_true", help="lam=0 twin in O/OA runs (latent picture)")
@@ -96,7 +98,7 @@ def plan(args) -> list[dict]:
 #: is not silently reused for this table (see ``check_reused``).
 RESULT_FIELDS = ("setting", "maze", "method", "target_goal", "lam", "demos", "seed", "episodes", "preset",
                  "align_epochs", "adapt_epochs", "max_steps_per_epoch", "lr", "batch_size", "width",
-                 "expert_noise")
+                 "expert_noise", "disc_grad_penalty")
 
 
 def run_config(args, r: dict):
@@ -110,7 +112,7 @@ def run_config(args, r: dict):
                              adapt_epochs=args.adapt_epochs, max_steps_per_epoch=args.max_steps_per_epoch,
                              lr=args.lr, width=args.d_width if s.key in ("D", "MR") else None,
                              batch_size=args.d_batch if s.key in ("D", "MR") else None, compare_no_adv=args.compare_no_adv and s.correspondence,
-                             threads=args.threads, progress=False)
+                             disc_grad_penalty=args.disc_grad_penalty, threads=args.threads, progress=False)
 
 
 def run_one(args, r: dict) -> None:
@@ -124,8 +126,11 @@ def check_reused(args, r: dict, metrics: dict) -> None:
     table's (e.g. another learning rate): resuming must not mix scales in one table."""
     from dataclasses import asdict
 
+    from maze.transfer import MazeTransferConfig
+
     want = asdict(run_config(args, r).validate())
-    have = metrics.get("config", {})
+    # a field a run predates had its default value then
+    have = {**asdict(MazeTransferConfig()), **metrics.get("config", {})}
     diff = [f"{k}: run {have.get(k)!r}, table {want[k]!r}" for k in RESULT_FIELDS if have.get(k) != want[k]]
     if diff:
         raise SystemExit(f"error: {r['dir']} is a complete run with other options ({'; '.join(diff)}); "
@@ -184,7 +189,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
          f"{args.preset_d or 'maze-d / maze-mr'} (Mish, tanh components) at width {args.d_width}, batch {args.d_batch} "
          f"instead of 512/512); "
          f"{args.goals} target goal(s) per maze ({', '.join(f'{k} {list(DEFAULT_TARGET_GOALS[k][:args.goals])}' for k in args.mazes.split(','))}), "
-         f"seeds {args.seeds}, {args.episodes} zero-shot episodes each. Paper: ~10k trajectories, 20-40 epochs, "
+         f"seeds {args.seeds}, {args.episodes} zero-shot episodes each, discriminator gradient penalty "
+         f"{args.disc_grad_penalty:g}. Paper: ~10k trajectories, 20-40 epochs, "
          "nine seeds x three goals.", "",
          "## Table 2: zero-shot success rate on the target domain", "",
          "| Task | " + " | ".join(f"{m} (here)" for m in methods) + " | " +

@@ -493,3 +493,33 @@ def test_align_imports_neither_robosuite_nor_maze():
             "bad = [m for m in sys.modules if m.split('.')[0] in ('robosuite', 'maze', 'mujoco')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_input_gradient_penalty_matches_the_analytic_gradient():
+    """For logits = z W^T + b, d CE_i / d z_i = W^T (softmax_i - onehot_i); the penalty is the mean
+    squared norm of that, and its own gradient (it must train the discriminator) is finite-difference exact."""
+    from xrobot.align.losses import input_gradient_penalty
+
+    g = torch.Generator().manual_seed(0)
+    z = torch.randn(6, 4, generator=g, dtype=torch.float64, requires_grad=True)
+    w = torch.randn(3, 4, generator=g, dtype=torch.float64, requires_grad=True)
+    d = torch.tensor([0, 1, 2, 0, 1, 2])
+    ce = torch.nn.functional.cross_entropy(z @ w.T, d, reduction="none")
+    pen = input_gradient_penalty(ce, z)
+    p = torch.softmax(z @ w.T, -1) - torch.nn.functional.one_hot(d, 3)
+    torch.testing.assert_close(pen, ((p @ w) ** 2).sum(-1).mean())
+    assert pen.requires_grad
+    torch.autograd.gradcheck(
+        lambda w_: input_gradient_penalty(torch.nn.functional.cross_entropy(
+            (zz := z.detach().clone().requires_grad_(True)) @ w_.T, d, reduction="none"), zz), (w,))
+
+
+def test_disc_grad_penalty_trains_deterministically_and_changes_the_discriminator():
+    domains = tiny_problem()
+    m0, h0 = trained_tiny(tiny_cfg(), domains)
+    m1, h1 = trained_tiny(tiny_cfg(disc_grad_penalty=10.0), domains)
+    m2, h2 = trained_tiny(tiny_cfg(disc_grad_penalty=10.0), domains)
+    assert h1["disc_loss"] == h2["disc_loss"]
+    assert h0["disc_loss"] != h1["disc_loss"]
+    with pytest.raises(XRobotError, match="disc_grad_penalty must be a number >= 0, got -1"):
+        AlignConfig(disc_grad_penalty=-1).validate()

@@ -90,6 +90,8 @@ class TransferConfig:
     adv_form: str = "confusion"
     """Encoder's adversarial term: ``confusion`` (KL(uniform || q), default) or ``minimax``
     (eq. (2) verbatim); see :mod:`xrobot.align.losses`."""
+    disc_grad_penalty: float = 0.0
+    """R1 gradient penalty weight on the discriminator (``xrobot.align.AlignConfig``); 0: the paper."""
     use_bc: bool = True
     """BC during alignment; False is the adversarial-only ablation (paper Table 4)."""
     proxy_tasks_used: list[int] | None = None
@@ -161,7 +163,7 @@ class TransferConfig:
         from xrobot.align import AlignConfig
 
         return AlignConfig.preset(self.preset, method=self.method, align_loss=self.align_loss,
-                                  adv_form=self.adv_form,
+                                  adv_form=self.adv_form, disc_grad_penalty=self.disc_grad_penalty,
                                   use_bc=self.use_bc, **self._epoch_overrides()).validate()
 
 

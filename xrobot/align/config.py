@@ -98,6 +98,13 @@ class AlignConfig:
     uniform distribution, minimal exactly when H(D|z) is maximal (eq. 1); ``"minimax"``: eq. (2)
     literally, minimise E[log q(d|z)]. See :mod:`xrobot.align.losses` for why confusion is default."""
 
+    disc_grad_penalty: float = 0.0
+    """Weight gamma of a zero-centred gradient penalty on the discriminator, gamma/2 *
+    E||grad_z CE(q(.|z), d)||^2 (R1, Mescheder et al. 2018, for a domain classifier). 0 is the
+    paper's objective. A positive value keeps q smooth, so the encoder's adversarial gradient
+    cannot spike when q briefly separates the domains: without it, the maze runs' BC loss jumps
+    up to 10x mid-alignment and recovers slowly (``bc_loss`` in a run's metrics)."""
+
     seed: int = 0
     """Seed of weight initialisation (via seed_everything) and of batch sampling."""
 
@@ -148,6 +155,8 @@ class AlignConfig:
                               f"got {self.max_steps_per_epoch!r}")
         if not self.lam >= 0:  # also rejects NaN
             raise XRobotError(f"lam must be >= 0, got {self.lam!r}")
+        if not (isinstance(self.disc_grad_penalty, (int, float)) and self.disc_grad_penalty >= 0):
+            raise XRobotError(f"disc_grad_penalty must be a number >= 0, got {self.disc_grad_penalty!r}")
         if not self.lr > 0:
             raise XRobotError(f"lr must be > 0, got {self.lr!r}")
         if not self.use_bc and self.lam == 0:

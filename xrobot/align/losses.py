@@ -74,7 +74,7 @@ import torch.nn.functional as F
 
 from xrobot.errors import bad_choice
 
-__all__ = ["bc_loss", "adversarial_loss", "discriminator_loss", "discriminator_accuracy",
+__all__ = ["bc_loss", "adversarial_loss", "discriminator_loss", "input_gradient_penalty", "discriminator_accuracy",
            "latent_mmd", "mmd2", "MMD_BANDWIDTHS"]
 
 #: Gaussian bandwidths of the MMD kernel, as multiples of the mean pairwise squared distance:
@@ -112,6 +112,15 @@ def adversarial_loss(logits: torch.Tensor, domains: torch.Tensor,
 def discriminator_loss(logits: torch.Tensor, domains: torch.Tensor) -> torch.Tensor:
     """Cross-entropy of q(d | z) on the true domains (the discriminator's side of eq. (2))."""
     return F.cross_entropy(logits, domains.long())
+
+
+def input_gradient_penalty(per_sample_loss: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
+    """``E_i ||d loss_i / d inputs_i||^2`` with a graph, so it can be minimised (R1-style penalty).
+
+    ``inputs`` must require grad and ``per_sample_loss[i]`` depend on ``inputs[i]`` only (true of a
+    discriminator applied row by row), so the gradient of the sum is each sample's own gradient."""
+    (grad,) = torch.autograd.grad(per_sample_loss.sum(), inputs, create_graph=True)
+    return grad.pow(2).sum(dim=-1).mean()
 
 
 def discriminator_accuracy(logits: torch.Tensor, domains: torch.Tensor) -> torch.Tensor:

@@ -18,11 +18,12 @@ from typing import Callable, Iterator
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from xrobot.align.config import AlignConfig
 from xrobot.align.data import DomainData, check_domain_data
-from xrobot.align.losses import (adversarial_loss, bc_loss, discriminator_accuracy,
+from xrobot.align.losses import (adversarial_loss, bc_loss, discriminator_accuracy, input_gradient_penalty,
                                  discriminator_loss, latent_mmd)
 from xrobot.align.models import LatentPolicyModel
 from xrobot.align.runtime import resolve_device, seed_everything
@@ -149,10 +150,15 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
             z = torch.cat([model.encode(s, t.domain) for s, (t, _) in zip(states, batch)])
 
             # 2. discriminator: learn to classify the domain of (detached) latents.
-            logits = model.discriminate(z.detach(), tasks)
+            z_disc = z.detach().requires_grad_(cfg.disc_grad_penalty > 0)
+            logits = model.discriminate(z_disc, tasks)
             d_loss = discriminator_loss(logits, dom_ids)
+            d_total = d_loss
+            if cfg.disc_grad_penalty > 0:
+                per_sample = F.cross_entropy(logits, dom_ids, reduction="none")
+                d_total = d_loss + 0.5 * cfg.disc_grad_penalty * input_gradient_penalty(per_sample, z_disc)
             disc_opt.zero_grad(set_to_none=True)
-            d_loss.backward()
+            d_total.backward()
             disc_opt.step()
 
             # 3. encoder + policy + decoder: imitate, and fool the discriminator.
