@@ -55,7 +55,9 @@ def parse_args(argv=None):
     p.add_argument("--scale", default="small", help="data scale (maze.collect.SCALES)")
     p.add_argument("--demos", type=int, default=None, help="demos per goal per domain (overrides --scale)")
     p.add_argument("--align-epochs", type=int, default=30)
-    p.add_argument("--max-steps-per-epoch", type=int, default=100)
+    p.add_argument("--max-steps-per-epoch", type=int, default=500,
+                   help="alignment steps per epoch (default 500: 15k steps, ~10 min per run on one core; "
+                        "at 100 steps the BC has not converged, maze/RESULTS.md)")
     p.add_argument("--adapt-epochs", type=int, default=20)
     p.add_argument("--lr", type=float, default=None,
                    help="learning rate of every run (default: each preset's, paper 1e-4, maze-d/mr 2e-4)")
@@ -64,6 +66,8 @@ def parse_args(argv=None):
     p.add_argument("--d-width", type=int, default=256,
                    help="Maze-D / MR hidden width and latent size (presets: 512; 256 keeps a CPU run under ~4 min)")
     p.add_argument("--d-batch", type=int, default=256, help="Maze-D / MR batch size (presets: 512)")
+    p.add_argument("--expert-noise", type=float, default=None,
+                   help="expert action noise of the demos (default: each agent's, ant 0.1, point 0)")
     p.add_argument("--disc-grad-penalty", type=float, default=0.0,
                    help="R1 penalty weight on the discriminator (default 0, the paper's objective)")
     p.add_argument("--episodes", type=int, default=50)
@@ -112,7 +116,8 @@ def run_config(args, r: dict):
                              adapt_epochs=args.adapt_epochs, max_steps_per_epoch=args.max_steps_per_epoch,
                              lr=args.lr, width=args.d_width if s.key in ("D", "MR") else None,
                              batch_size=args.d_batch if s.key in ("D", "MR") else None, compare_no_adv=args.compare_no_adv and s.correspondence,
-                             disc_grad_penalty=args.disc_grad_penalty, threads=args.threads, progress=False)
+                             disc_grad_penalty=args.disc_grad_penalty, expert_noise=args.expert_noise,
+                             threads=args.threads, progress=False)
 
 
 def run_one(args, r: dict) -> None:
