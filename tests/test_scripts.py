@@ -120,3 +120,17 @@ def test_maze_table_refuses_to_reuse_a_run_made_with_other_options(tmp_path):
     table.check_reused(args, run, {"config": config})  # the same options: reused
     with pytest.raises(SystemExit, match=r"lr: run 0.0003, table None.*another --runs-dir"):
         table.check_reused(args, run, {"config": {**config, "lr": 3e-4}})
+
+
+def test_disc_grad_penalty_is_a_transfer_option(capsys):
+    from maze.cli import main as maze_main
+    from xrobot.cli import main
+
+    table = _load("transfer_table")
+    cfg = TransferConfig(**table.parse_variant("ours-s:lam=0.5,disc_grad_penalty=1")).validate()
+    assert cfg.align_config().disc_grad_penalty == 1
+    assert table.variant_dir("ours-s:lam=0.5,disc_grad_penalty=1") == "ours-s_lam0.5_disc_grad_penalty1"
+    assert main(["transfer", "--disc-grad-penalty", "-1", "--no-progress"]) == 2
+    assert "disc_grad_penalty must be a number >= 0, got -1" in capsys.readouterr().err
+    assert maze_main(["maze", "transfer", "--disc-grad-penalty", "-1", "--no-progress"]) == 2
+    assert "disc_grad_penalty must be a number >= 0, got -1" in capsys.readouterr().err
