@@ -52,20 +52,23 @@ from xrobot.data.hdf5 import DemoFile, DemoWriter, Episode, TaskStats
 from xrobot.envs.layout import StateLayout
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["SCALES", "DEFAULT_ACTION_NOISE", "default_action_noise", "demos_per_goal", "MazeCollectConfig", "MazeCollectResult", "collect",
-           "collect_setting", "default_demo_path", "episode_seed", "domain_layout", "env_args",
+__all__ = ["SCALES", "DEFAULT_ACTION_NOISE", "default_action_noise", "demos_per_goal", "MazeCollectConfig",
+           "MazeCollectResult", "collect", "collect_setting", "default_demo_path", "episode_seed", "domain_layout", "env_args",
            "check_demo_file"]
 
 SCALES = ("paper", "small", "tiny")
 #: Default DART action noise of each agent's expert (``maze.experts.run_expert_episode``). The
-#: ant's gait is cloned only if its demos show recoveries; 0.1 per torque keeps the expert at
-#: ~93 % on umaze (40 episodes: 0.0 -> 98 %, 0.1 -> 93 %, 0.2 -> 80 %, 0.3 -> 60 %, mostly by
-#: flipping). The point's waypoint expert needs none (D4RL's maze2d data has none either).
+#: ant's gait clones better from demos that show recoveries (plain BC on a proxy goal 0.35 -> 0.50,
+#: maze/README.md); 0.1 per torque keeps the expert at 89 % / 86 % (umaze / medium, 100 episodes;
+#: umaze 40 episodes: noise 0 -> 98 %, 0.1 -> 93 %, 0.2 -> 80 %, 0.3 -> 60 %, the rest flip).
+#: The point's waypoint expert needs none.
 DEFAULT_ACTION_NOISE = {"point": 0.0, "ant": 0.1}
 
 
 def default_action_noise(domain: str) -> float:
     return DEFAULT_ACTION_NOISE.get(get_domain(domain).agent, 0.0)
+
+
 PAPER_TRAJECTORIES = 10_000
 #: App. C.2: Maze-MR's medium maze had ~5k trajectories (umaze and the point settings ~10k).
 PAPER_TRAJECTORIES_ANT = {"umaze": 10_000, "medium": 5_000}
