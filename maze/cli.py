@@ -46,7 +46,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--data-dir", default="data/maze")
     c.add_argument("--out", default=None, help="output file (only with --domain)")
     c.add_argument("--video", type=int, default=0, metavar="N", help="videos of the first N demos")
-    c.add_argument("--expert-noise", type=float, default=None, metavar="STD", help="DART noise std on the executed expert action, recorded clean (default: ant 0.1, point 0)")
+    c.add_argument("--expert-noise", type=float, default=None, metavar="STD",
+                   help="DART noise std on the executed expert action, recorded clean (default: ant 0.1, point 0)")
     c.add_argument("--no-progress", action="store_true")
     c.set_defaults(func=_cmd_collect)
 
