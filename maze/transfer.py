@@ -600,15 +600,13 @@ def _run(cfg: MazeTransferConfig) -> dict:
 def _train_gama(cfg: MazeTransferConfig, gcfg, data, src_target_n, n_tasks: int, done):
     """The GAMA baseline's four phases (dynamics, source policy, maps, adaptation); as
     xrobot.transfer's, with the pretraining phases recorded beside the alignment."""
-    from xrobot.baselines import LoadedGama, per_phase_progress, save_gama, train_gama
+    from xrobot.baselines import LoadedGama, per_phase_progress, phase_records, save_gama, train_gama
 
     t = time.time()
     model, hist = train_gama(*data, src_target_n, num_tasks=n_tasks, cfg=gcfg,
                              progress=per_phase_progress(lambda p: epoch_progress(f"gama {p}", cfg.progress)))
-    adapt_s = float(sum(hist["adapt"].get("wall_s", [])))
-    done("align", t + adapt_s, history=hist["align"],
-         pretraining={k: hist[k] for k in ("dynamics", "policy") if k in hist})
-    done("adapt", time.time() - adapt_s, history=hist["adapt"])
+    for name, record in phase_records(hist, time.time() - t).items():  # done() takes a start time
+        done(name, time.time() - record.pop("seconds"), **record)
     return model, save_gama, LoadedGama
 
 

@@ -23,7 +23,7 @@ from xrobot.align.checkpoint import _KIND as ALIGN_CHECKPOINT_KIND
 from xrobot.baselines import (ALIGN_KIND, GAMA_FORMAT_VERSION, PHASES, GamaConfig, GamaModel,
                               LoadedGama, adapt_policy, align_maps, checkpoint_kind, fit_dynamics,
                               fit_source_policy, load_gama, load_policy, per_phase_progress,
-                              save_gama, train_gama, transitions)
+                              phase_records, save_gama, train_gama, transitions)
 from xrobot.errors import XRobotError
 
 
@@ -150,6 +150,16 @@ def test_per_phase_progress_makes_one_callback_per_phase():
     assert made == list(PHASES)
     assert seen == [("dynamics", 1), ("policy", 1), ("policy", 2), ("align", 1), ("align", 2),
                     ("adapt", 1), ("adapt", 2), ("adapt", 3)]
+
+
+def test_phase_records_split_the_wall_time_into_the_run_directory_phases():
+    _, hist = train_gama(*tiny_domains(), 4, tiny_cfg(dynamics_epochs=1, adapt_epochs=2))
+    records = phase_records(hist, seconds=100.0)
+    assert set(records) == {"align", "adapt"}
+    assert records["adapt"]["seconds"] == pytest.approx(sum(hist["adapt"]["wall_s"]))
+    assert records["align"]["seconds"] + records["adapt"]["seconds"] == pytest.approx(100.0)
+    assert records["align"]["history"] is hist["align"]
+    assert set(records["align"]["pretraining"]) == {"dynamics", "policy"}
 
 
 # -- data ------------------------------------------------------------------------------------------

@@ -314,16 +314,12 @@ def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, p
 
 def _train_gama(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, phases: list):
     """The GAMA baseline: target dynamics, source policy, adversarial maps, adaptation."""
-    from xrobot.baselines import per_phase_progress, save_gama, train_gama
+    from xrobot.baselines import per_phase_progress, phase_records, save_gama, train_gama
 
     t = time.time()
     model, hist = train_gama(*data, num_tasks=NUM_TASKS, cfg=acfg,
                              progress=per_phase_progress(lambda p: epoch_progress(f"gama {p}", cfg.progress)))
-    seconds = time.time() - t
-    adapt_s = float(sum(hist["adapt"].get("wall_s", [])))
-    metrics["phases"]["align"] = {"seconds": seconds - adapt_s, "history": hist["align"],
-                                  "pretraining": {k: hist[k] for k in ("dynamics", "policy") if k in hist}}
-    metrics["phases"]["adapt"] = {"seconds": adapt_s, "history": hist["adapt"]}
+    metrics["phases"].update(phase_records(hist, time.time() - t))
     sps = hist["align"].get("samples_per_s", [])
     metrics["throughput"] = {"align_samples_per_s": float(np.mean(sps)) if sps else 0.0}
     phases += ["align", "adapt"]

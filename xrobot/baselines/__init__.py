@@ -21,7 +21,8 @@ import torch
 from xrobot.baselines.gama import (GAMA_FORMAT_VERSION, GAMA_KIND, PHASES, GamaConfig, GamaModel,
                                    LoadedGama, Transitions, adapt_policy, align_maps, fit_dynamics,
                                    fit_source_policy, load_gama, load_gama_payload,
-                                   per_phase_progress, save_gama, train_gama, transitions)
+                                   per_phase_progress, phase_records, save_gama, train_gama,
+                                   transitions)
 from xrobot.align.checkpoint import read_payload
 from xrobot.errors import XRobotError
 
@@ -37,6 +38,7 @@ __all__ = [
     "align_maps",
     "adapt_policy",
     "per_phase_progress",
+    "phase_records",
     "save_gama",
     "load_gama",
     "load_gama_payload",

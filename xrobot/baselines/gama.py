@@ -88,7 +88,8 @@ from xrobot.align.train import frozen
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["GamaConfig", "GamaModel", "Transitions", "transitions", "train_gama", "fit_dynamics",
-           "fit_source_policy", "align_maps", "adapt_policy", "per_phase_progress", "save_gama",
+           "fit_source_policy", "align_maps", "adapt_policy", "per_phase_progress", "phase_records",
+           "save_gama",
            "load_gama", "load_gama_payload", "LoadedGama", "GAMA_KIND", "GAMA_FORMAT_VERSION",
            "SOURCE", "TARGET", "PHASES"]
 
@@ -474,6 +475,19 @@ def per_phase_progress(factory: Callable[[str], Progress]) -> Progress:
         callbacks[row["phase"]](row)
 
     return progress
+
+
+def phase_records(history: dict[str, History], seconds: float) -> dict[str, dict]:
+    """``metrics["phases"]`` entries for a :func:`train_gama` call that took ``seconds``.
+
+    The run directories of both transfer commands have an ``align`` and an ``adapt`` phase, as
+    the method's do; GAMA's dynamics and source-policy pretraining count as alignment (recorded
+    there under ``pretraining``), and adaptation's share is its own summed epoch wall time.
+    """
+    adapt_s = float(sum(history["adapt"].get("wall_s", [])))
+    return {"align": {"seconds": seconds - adapt_s, "history": history["align"],
+                      "pretraining": {k: history[k] for k in ("dynamics", "policy") if k in history}},
+            "adapt": {"seconds": adapt_s, "history": history["adapt"]}}
 
 
 def _rng(cfg: GamaConfig, phase: str) -> np.random.Generator:
