@@ -3,6 +3,7 @@
     xrobot maze collect  --setting OA --maze medium [--scale small | --episodes N] [--goals all]
     xrobot maze transfer --setting OA --maze medium --method ours --target-goal 25 --seed 0
     xrobot maze evaluate RUN_DIR [--domain D] [--goal K] [--episodes N]
+    xrobot maze diagnose RUN_DIR   (offline action errors on the target goal, settings O / OA)
     xrobot maze expert   [--maze umaze,medium] [--domain point,point-noinertia] [--episodes 100]
 
 Like the rest of ``xrobot.cli``: a sub-command sets ``func``; ``func(args)`` returns the exit code
@@ -105,6 +106,14 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     e.add_argument("--no-progress", action="store_true")
     e.set_defaults(func=_cmd_evaluate)
 
+    g = sub.add_parser("diagnose", help="offline action errors of a run on its target goal (O, OA)",
+                       description="Action errors of a finished ours / ours-s run on the source's "
+                                   "target-goal demo states and their target counterparts: source, "
+                                   "zero-shot, do-nothing, and the target decoder on source latent actions "
+                                   "(maze.transfer.action_transfer). Writes RUN_DIR/action_transfer.json.")
+    g.add_argument("run_dir")
+    g.set_defaults(func=_cmd_diagnose)
+
     x = sub.add_parser("expert", help="measure the scripted experts' success rate and speed")
     x.add_argument("--maze", default="umaze,medium")
     x.add_argument("--domain", default="point,point-noinertia")
@@ -173,6 +182,17 @@ def _cmd_evaluate(args) -> int:
                             video=args.video, seed=args.seed, progress=not args.no_progress)
     print(f"{res['maze']}/{res['domain']} goal {res['task_id']} {tuple(res['goal_cell'])}: success rate "
           f"{res['success_rate']:.3f} over {res['num_episodes']} episodes in {res['seconds']:.1f} s")
+    return 0
+
+
+def _cmd_diagnose(args) -> int:
+    from maze.transfer import diagnose_maze_run
+
+    r = diagnose_maze_run(args.run_dir)
+    print(f"action MSE on the target goal ({r['states']} demo states): source {r['source_action_mse']:.4f}, "
+          f"zero-shot {r['zero_shot_action_mse']:.4f}, do-nothing {r['zero_action_mse']:.4f}")
+    print(f"latent actions: gap {r['latent_action_gap']:.4f} (power {r['latent_action_power']:.4f}); target "
+          f"decoder on source latent actions {r['cross_decoded_action_mse']:.4f}")
     return 0
 
 

@@ -25,6 +25,15 @@ the target sees it, ``Setting.corresponding_target_obs``) is encoded by the *tar
 decoded: ``alignment_mse = mean ||phi_x^-1(phi(s_y, target)) - s_x||^2`` over the state's 4
 components, in raw units (m, m/s; also reported on normalised states). ``source_recon_mse`` is
 the same decoder on ``phi(s_x, source)``: the floor the score is measured against.
+
+Action transfer (not in the paper; same settings): on the source's *target-goal* demo states and
+their target-domain counterparts, the adapted policy's action error in each domain against the
+expert's (corresponding) action, beside the do-nothing baseline. It separates "the source policy
+never learnt the goal" (source error high) from "it did not transfer" (zero-shot error high, near
+the do-nothing error), offline and without a rollout. Two more numbers say how the latent actions
+line up: their gap between corresponding states (beside their power), and the target decoder's
+error when fed the *source* state's latent action (low only when both decoders read a latent
+action alike: a shared latent action space, which the method does not enforce).
 """
 
 from __future__ import annotations
@@ -47,8 +56,8 @@ from xrobot.errors import XRobotError, bad_choice
 from xrobot.report import RunDir, epoch_progress, format_rows
 
 __all__ = ["METHODS", "MazeTransferConfig", "run_maze_transfer", "evaluate_policy_on",
-           "evaluate_maze_run", "alignment_score", "latent_picture", "summary_rows", "summary_text",
-           "eval_seed"]
+           "evaluate_maze_run", "alignment_score", "action_transfer", "diagnose_maze_run", "latent_picture", "summary_rows",
+           "summary_text", "eval_seed"]
 
 METHODS = ("ours", "ours-s", "gama")
 SOURCE, TARGET = 0, 1  # domain ids
@@ -364,6 +373,39 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
     return result
 
 
+def diagnose_maze_run(run_dir: str | os.PathLike, write: bool = True) -> dict:
+    """:func:`action_transfer` of a finished run, from its directory and its demo files (the
+    source's target-goal demos it was adapted on); written to ``action_transfer.json`` there."""
+    from xrobot.baselines import load_policy
+    from xrobot.data.dataset import load_demo_arrays
+
+    run = RunDir(run_dir)
+    if not run.checkpoint.exists():
+        status = run.read_status().get("state", "no status.json")
+        raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
+    policy = load_policy(run.checkpoint)
+    meta = policy.meta
+    if meta.get("kind") != "maze":
+        raise XRobotError(f"{str(run.path)!r} is not a maze run")
+    if meta["method"] == "gama":
+        raise XRobotError(f"{str(run.path)!r} is a GAMA run: it has no latent action to diagnose; "
+                          f"valid methods: {', '.join(m for m in METHODS if m != 'gama')}")
+    s = get_setting(meta["setting"])
+    if not s.correspondence:
+        s.corresponding_target_obs(np.zeros((0, 0)))  # raises, naming the settings that have one
+    tc = meta["transfer_config"]
+    path = default_demo_path(meta["maze"], s.source, tc["data_dir"])
+    if not path.exists():
+        raise XRobotError(f"{str(path)!r} (the run's source demos) does not exist; collect it with "
+                          f"`xrobot maze collect --domain {s.source} --maze {meta['maze']}`")
+    demos = load_demo_arrays(path, tasks=[meta["target_goal"]], max_demos_per_task=tc["demos"])
+    out = action_transfer(policy.model, policy.normalizers, s.key, demos.states, demos.actions,
+                          meta["target_goal"])
+    if write:
+        (run.path / "action_transfer.json").write_text(json.dumps(out, indent=2))
+    return out
+
+
 # ---- alignment score and latent picture ------------------------------------------------------------
 def _encode(model, states: np.ndarray, norm, domain: int) -> np.ndarray:
     import torch
@@ -425,6 +467,44 @@ def alignment_score(model, normalizers, setting: str, source_states: np.ndarray,
                 z_tgt.numpy() - z_src.numpy()[rng.permutation(len(z_src))], axis=1))),
             "train_states": int(n_train), "test_states": int(len(test)), "decoder_steps": steps,
             "seconds": time.time() - t0}
+
+
+def action_transfer(model, normalizers, setting: str, source_states: np.ndarray,
+                    source_actions: np.ndarray, task: int) -> dict:
+    """Action errors of an adapted :class:`xrobot.align.LatentPolicyModel` on ``task`` (see the
+    module docstring); all MSEs in the env's action units ([-1, 1] per component).
+
+    Returns ``source_action_mse`` (source domain, its own expert actions), ``zero_shot_action_mse``
+    (target domain, corresponding states and actions), ``cross_decoded_action_mse`` (the target
+    decoder on the source state's latent action), ``zero_action_mse`` (the do-nothing
+    baseline, ``mean ||a_y||^2``), ``latent_action_gap`` (``mean ||a_z(s_x) - a_z(s_y)||^2``)
+    beside ``latent_action_power`` (``mean ||a_z(s_x)||^2``), and ``states``.
+    """
+    import torch
+
+    s = get_setting(setting)
+    states = np.asarray(source_states, dtype=np.float32)
+    actions = np.asarray(source_actions, dtype=np.float32)
+    tgt_states = s.corresponding_target_obs(states).astype(np.float32)
+    tgt_actions = s.corresponding_target_action(actions).astype(np.float32)
+    was_training = model.training
+    model.eval()
+    as_tensor = lambda x, d: torch.from_numpy(np.ascontiguousarray(normalizers[d].normalize(x))).to(model.device)
+    with torch.no_grad():
+        x_src, x_tgt = as_tensor(states, SOURCE), as_tensor(tgt_states, TARGET)
+        az_src = model.policy(model.encode(x_src, SOURCE), task)
+        az_tgt = model.policy(model.encode(x_tgt, TARGET), task)
+        decoded = {"source": (model.decode(az_src, SOURCE, x_src), actions),
+                   "zero_shot": (model.decode(az_tgt, TARGET, x_tgt), tgt_actions),
+                   "cross_decoded": (model.decode(az_src, TARGET, x_tgt), tgt_actions)}
+        out = {f"{k}_action_mse": float(np.mean((a.cpu().numpy() - want) ** 2))
+               for k, (a, want) in decoded.items()}
+        out["latent_action_gap"] = float((az_src - az_tgt).pow(2).sum(-1).mean())
+        out["latent_action_power"] = float(az_src.pow(2).sum(-1).mean())
+    model.train(was_training)
+    out["zero_action_mse"] = float(np.mean(tgt_actions ** 2))
+    out["states"] = int(len(states))
+    return out
 
 
 def latent_picture(models: list[tuple[str, object]], normalizers, setting: str, source_states: np.ndarray,
@@ -571,6 +651,9 @@ def _run(cfg: MazeTransferConfig) -> dict:
             if twin is not None:
                 metrics["alignment_no_adv"] = alignment_score(twin, normalizers, s.key, scoring_states,
                                                               seed=cfg.seed, steps=cfg.score_steps)
+            if cfg.method != "gama":  # GAMA has no latent action to decompose the error by
+                metrics["action_transfer"] = action_transfer(model, normalizers, s.key, src_target.states,
+                                                             src_target.actions, cfg.target_goal)
             done("alignment_score", t)
         if cfg.picture:
             t = time.time()
@@ -652,6 +735,11 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
             rows.append((name, f"{a['alignment_mse']:.4f} (normalised {a['alignment_mse_normalized']:.4f}; "
                                f"source reconstruction {a['source_recon_mse']:.4f}, mean predictor "
                                f"{a['mean_predictor_mse']:.4f})"))
+    if "action_transfer" in metrics:
+        a = metrics["action_transfer"]
+        rows.append(("action MSE on the target goal", f"zero-shot {a['zero_shot_action_mse']:.3f}, source "
+                     f"{a['source_action_mse']:.3f}, do-nothing {a['zero_action_mse']:.3f}; target decoder on "
+                     f"source latent actions {a['cross_decoded_action_mse']:.3f}"))
     al = ph.get("align", {}).get("history", {})
     if al.get("disc_accuracy"):
         rows.append(("final discriminator accuracy", f"{al['disc_accuracy'][-1]:.3f}"))

@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from maze.envs import DEFAULT_TARGET_GOALS  # noqa: E402
 from maze.settings import get_setting  # noqa: E402
+from maze.transfer import diagnose_maze_run  # noqa: E402
 
 # Paper Table 2 (success rates; nine seeds x three goals) and Table 1 (alignment MSE), for reference.
 PAPER_T2 = {  # (setting, maze): {method: (mean, std)}
@@ -146,7 +147,14 @@ def load(r: dict) -> dict | None:
     status, metrics = r["dir"] / "status.json", r["dir"] / "metrics.json"
     if not status.exists() or json.loads(status.read_text()).get("state") != "complete":
         return None
-    return json.loads(metrics.read_text())
+    m = json.loads(metrics.read_text())
+    if ("action_transfer" not in m and r["method"] != "gama" and get_setting(r["setting"]).correspondence
+            and (r["dir"] / "checkpoint.pt").exists()):
+        # runs made before maze.transfer recorded it: computed once (a second), kept beside metrics
+        cached = r["dir"] / "action_transfer.json"
+        m["action_transfer"] = (json.loads(cached.read_text()) if cached.exists()
+                                else diagnose_maze_run(r["dir"]))
+    return m
 
 
 def _fmt(values: list[float], digits: int = 2) -> str:
@@ -180,6 +188,9 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
             c["mse"].append(m["alignment"]["alignment_mse"])
         if "alignment_no_adv" in m:
             c["mse0"].append(m["alignment_no_adv"]["alignment_mse"])
+        for k in ("zero_shot", "source", "zero"):
+            if "action_transfer" in m:
+                c.setdefault(f"act_{k}", []).append(m["action_transfer"][f"{k}_action_mse"])
         wall += sum(p.get("seconds", 0.0) for p in m["phases"].values())
     n_done = sum(v is not None for v in done.values())
     methods = args.methods.split(",")
@@ -235,6 +246,21 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
             a.append(f"| {s.title} ({maze}) | " + " | ".join(_fmt(x.get("mse", [])) for x in c) + " | " +
                      " | ".join(_fmt(x.get("mse0", [])) for x in c) + " | " +
                      " | ".join(_paper(ref, m) for m in methods) + f" | {_paper(ref, 'gama')} |")
+    a += ["", "Action MSE on the target goal, offline (`xrobot maze diagnose RUN_DIR`; not in the paper): "
+          "the adapted policy on the source's target-goal demo states, zero-shot in the target domain / in "
+          "the source domain; do-nothing = mean squared expert action.", "",
+          "| Task | " + " | ".join(f"{m} zero-shot / source" for m in methods) + " | do-nothing |",
+          "|" + "---|" * (len(methods) + 2)]
+    for key in args.settings.split(","):
+        s = get_setting(key.strip())
+        if not s.correspondence:
+            continue
+        for maze in args.mazes.split(","):
+            c = [cells.get((s.key, maze, m), {}) for m in methods]
+            zero = next((x["act_zero"] for x in c if x.get("act_zero")), [])
+            a.append(f"| {s.title} ({maze}) | " + " | ".join(
+                f"{_fmt(x.get('act_zero_shot', []))} / {_fmt(x.get('act_source', []))}" for x in c) +
+                f" | {_fmt(zero)} |")
     a += ["", "Runs: " + ", ".join(f"`{r['dir']}`" for r in runs if done[id(r)] is not None), ""]
     return "\n".join(a)
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from maze.cli import main as maze_main
-from maze.transfer import MazeTransferConfig, evaluate_maze_run, run_maze_transfer
+from maze.transfer import (MazeTransferConfig, action_transfer, diagnose_maze_run, evaluate_maze_run,
+                           run_maze_transfer)
 from xrobot.errors import XRobotError
 
 
@@ -68,6 +69,52 @@ def test_target_domain_never_sees_target_goal(tiny_run):
         assert f.count_by_task()[4] == 2
 
 
+def test_diagnose_records_and_recomputes_the_action_errors(tiny_run, capsys):
+    cfg, metrics = tiny_run
+    a = metrics["action_transfer"]
+    assert a["states"] > 0 and a["zero_action_mse"] > 0
+    again = diagnose_maze_run(cfg.out, write=False)
+    assert again == pytest.approx(a)  # from the run directory alone, as recorded during the run
+    assert maze_main(["maze", "diagnose", cfg.out]) == 0
+    assert "zero-shot" in capsys.readouterr().out
+    import pathlib
+    assert json.loads((pathlib.Path(cfg.out) / "action_transfer.json").read_text()) == pytest.approx(a)
+    assert "action MSE on the target goal" in (pathlib.Path(cfg.out) / "report.html").read_text()
+
+
+def test_action_transfer_of_an_exactly_transferring_model_is_its_source_error():
+    """A model whose target encoder undoes OA's x/y swap and whose target head undoes its negation
+    acts in the target exactly as in the source: zero-shot error = source error, no latent gap."""
+    import torch
+
+    from maze.settings import get_setting
+    from xrobot.align import AlignConfig, LatentPolicyModel, Normalizer
+
+    setting = get_setting("OA")
+    rng = np.random.default_rng(0)
+    states = rng.normal(size=(64, 4)).astype(np.float32) * [1, 2, 0.5, 0.3] + [2, 1, 0, 0]
+    actions = np.tanh(rng.normal(size=(64, 2))).astype(np.float32)
+    cfg = AlignConfig(method="ours", hidden=16, latent_dim=8, enc_layers=2, policy_layers=2, dec_layers=2)
+    torch.manual_seed(0)
+    model = LatentPolicyModel([4, 4], [2, 2], 7, cfg)
+    norms = [Normalizer.fit(states), Normalizer.fit(setting.corresponding_target_obs(states))]
+    before = action_transfer(model, norms, "OA", states, actions, task=4)
+    assert before["latent_action_gap"] > 1e-6  # independent input layers: the domains differ
+    perm = [1, 0, 3, 2]  # the swap of (x, y) and (vx, vy): W_target[:, j] = W_source[:, perm[j]]
+    with torch.no_grad():
+        model.encoder.inputs[1].weight.copy_(model.encoder.inputs[0].weight[:, perm])
+        model.encoder.inputs[1].bias.copy_(model.encoder.inputs[0].bias)
+        model.decoder.inputs[1].load_state_dict(model.decoder.inputs[0].state_dict())
+        model.decoder.heads[1].weight.copy_(-model.decoder.heads[0].weight)  # tanh(-x) = -tanh(x)
+        model.decoder.heads[1].bias.copy_(-model.decoder.heads[0].bias)
+    r = action_transfer(model, norms, "OA", states, actions, task=4)
+    assert r["latent_action_gap"] == pytest.approx(0.0, abs=1e-10)
+    assert r["zero_shot_action_mse"] == pytest.approx(r["source_action_mse"], rel=1e-5)
+    assert r["cross_decoded_action_mse"] == pytest.approx(r["zero_shot_action_mse"], rel=1e-5)
+    assert r["zero_action_mse"] == pytest.approx(float(np.mean(actions ** 2)), rel=1e-6)
+    assert r["states"] == 64 and r["latent_action_power"] > 0
+
+
 def test_gama_run_directory_and_reevaluation(tmp_path):
     """GAMA goes through the same command, run directory, report and re-evaluation as the method;
     its alignment score is that of the state map f (GamaModel.encode)."""
@@ -91,6 +138,9 @@ def test_gama_run_directory_and_reevaluation(tmp_path):
     assert "gen_loss" in (run / "report.html").read_text()
     policy = load_policy(run / "checkpoint.pt")
     assert policy.kind == GAMA_KIND and policy.meta["method"] == "gama"
+    assert "action_transfer" not in m  # no latent action to diagnose
+    with pytest.raises(XRobotError, match=r"GAMA run: it has no latent action.*valid methods: ours, ours-s"):
+        diagnose_maze_run(run)
     res = evaluate_maze_run(run, episodes=1, progress=False)
     assert res["domain"] == "point-swap" and res["num_episodes"] == 1
 
@@ -123,6 +173,8 @@ def test_bad_input_names_value_and_choices(capsys, tmp_path, monkeypatch):
     assert maze_main(["maze", "collect", "--maze", "large", "--domain", "point"]) == 2
     assert "unknown maze 'large'; valid choices: umaze, medium" in capsys.readouterr().err
     assert maze_main(["maze", "evaluate", str(tmp_path / "nothing")]) == 2
+    assert "has no checkpoint.pt" in capsys.readouterr().err
+    assert maze_main(["maze", "diagnose", str(tmp_path / "nothing")]) == 2
     assert "has no checkpoint.pt" in capsys.readouterr().err
 
 

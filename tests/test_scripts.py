@@ -122,6 +122,26 @@ def test_maze_table_refuses_to_reuse_a_run_made_with_other_options(tmp_path):
         table.check_reused(args, run, {"config": {**config, "lr": 3e-4}})
 
 
+def test_maze_table_reports_the_offline_action_errors(tmp_path, capsys):
+    import json
+
+    table = _load("maze_table")
+    argv = ["--settings", "O", "--mazes", "umaze", "--methods", "ours,ours-s", "--runs-dir", str(tmp_path),
+            "--out", str(tmp_path / "t.md"), "--report-only"]
+    for run, (zero_shot, source) in zip(table.plan(table.parse_args(argv)), ((0.11, 0.08), (0.5, 0.1))):
+        run["dir"].mkdir()
+        (run["dir"] / "status.json").write_text(json.dumps({"state": "complete"}))
+        (run["dir"] / "metrics.json").write_text(json.dumps({
+            "success_rate": 0.5, "phases": {"align": {"seconds": 60.0}},
+            "action_transfer": {"zero_shot_action_mse": zero_shot, "source_action_mse": source,
+                                "zero_action_mse": 0.53}}))
+    assert table.main(argv) == 0
+    row = next(line for line in (tmp_path / "t.md").read_text().splitlines()
+               if line.startswith("| Maze2D-O (umaze)") and "/" in line)
+    assert row == ("| Maze2D-O (umaze) | 0.11 ± 0.00 (n=1) / 0.08 ± 0.00 (n=1) | 0.50 ± 0.00 (n=1) / "
+                   "0.10 ± 0.00 (n=1) | 0.53 ± 0.00 (n=1) |")
+
+
 def test_disc_grad_penalty_is_a_transfer_option(capsys):
     from maze.cli import main as maze_main
     from xrobot.cli import main
