@@ -80,6 +80,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     t.add_argument("--align-epochs", type=int, default=None)
     t.add_argument("--adapt-epochs", type=int, default=None)
     t.add_argument("--max-steps-per-epoch", type=int, default=None)
+    t.add_argument("--min-steps-per-epoch", type=int, default=None, metavar="N",
+                   help="at least N gradient steps per epoch, both phases (default one pass)")
     t.add_argument("--lr", type=float, default=None, help="learning rate (default: the preset's)")
     t.add_argument("--batch-size", type=int, default=None, help="batch size (default: the preset's)")
     t.add_argument("--width", type=int, default=None, help="hidden width = latent size (default: the preset's)")
@@ -156,7 +158,7 @@ def _cmd_transfer(args) -> int:
     base = dict(QUICK) if args.quick else {}
     given = {"scale": args.scale, "demos": args.demos, "align_epochs": args.align_epochs,
              "adapt_epochs": args.adapt_epochs, "max_steps_per_epoch": args.max_steps_per_epoch,
-             "episodes": args.episodes, "source_episodes": args.source_episodes,
+             "min_steps_per_epoch": args.min_steps_per_epoch, "episodes": args.episodes, "source_episodes": args.source_episodes,
              "lr": args.lr, "batch_size": args.batch_size, "width": args.width,
              "video": 0 if args.no_video else args.video}
     base.update({k: v for k, v in given.items() if v is not None})

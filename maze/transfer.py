@@ -102,6 +102,10 @@ class MazeTransferConfig:
     align_epochs: int | None = None
     adapt_epochs: int | None = None
     max_steps_per_epoch: int | None = None
+    """Cap on gradient steps per epoch, both phases."""
+    min_steps_per_epoch: int | None = None
+    """Floor on gradient steps per epoch, both phases (``xrobot.align.AlignConfig``): a goal's
+    demos at the small scale are 22-62 adaptation steps per epoch, where the paper's data had ~10x."""
     lr: float | None = None
     """Override the preset's learning rate (all optimisers)."""
     batch_size: int | None = None
@@ -168,7 +172,8 @@ class MazeTransferConfig:
                          lam=self.lam if lam is None else lam, seed=self.seed,
                          device=self.device, task_conditioned_disc=self.task_conditioned_disc,
                          disc_grad_penalty=self.disc_grad_penalty,
-                         max_steps_per_epoch=self.max_steps_per_epoch)
+                         max_steps_per_epoch=self.max_steps_per_epoch,
+                         min_steps_per_epoch=self.min_steps_per_epoch)
         if self.align_epochs is not None:
             overrides["align_epochs"] = self.align_epochs
         if self.adapt_epochs is not None:
@@ -195,6 +200,7 @@ class MazeTransferConfig:
         over = dict(lam=acfg.lam, seed=acfg.seed, device=acfg.device,
                     task_conditioned_disc=acfg.task_conditioned_disc,
                     max_steps_per_epoch=acfg.max_steps_per_epoch,
+                    min_steps_per_epoch=acfg.min_steps_per_epoch,
                     dynamics_epochs=acfg.align_epochs, policy_epochs=acfg.align_epochs,
                     align_epochs=acfg.align_epochs, adapt_epochs=acfg.adapt_epochs,
                     policy_hidden=(acfg.hidden,) * acfg.policy_layers, policy_activation=acfg.activation)

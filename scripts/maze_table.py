@@ -60,6 +60,9 @@ def parse_args(argv=None):
                    help="alignment steps per epoch (default 500: 15k steps, ~10 min per run on one core; "
                         "at 100 steps the BC has not converged, maze/RESULTS.md)")
     p.add_argument("--adapt-epochs", type=int, default=20)
+    p.add_argument("--min-steps-per-epoch", type=int, default=None, metavar="N",
+                   help="at least N steps per epoch in both phases (default: one pass; a goal's demos "
+                        "are 22-62 adaptation steps per epoch at the small scale)")
     p.add_argument("--lr", type=float, default=None,
                    help="learning rate of every run (default: each preset's, paper 1e-4, maze-d/mr 2e-4)")
     p.add_argument("--preset-d", default=None,
@@ -103,7 +106,7 @@ def plan(args) -> list[dict]:
 #: is not silently reused for this table (see ``check_reused``).
 RESULT_FIELDS = ("setting", "maze", "method", "target_goal", "lam", "demos", "seed", "episodes", "preset",
                  "align_epochs", "adapt_epochs", "max_steps_per_epoch", "lr", "batch_size", "width",
-                 "expert_noise", "disc_grad_penalty")
+                 "expert_noise", "disc_grad_penalty", "min_steps_per_epoch")
 
 
 def run_config(args, r: dict):
@@ -115,6 +118,7 @@ def run_config(args, r: dict):
                              video=args.video, out=str(r["dir"]), data_dir=args.data_dir, device=args.device,
                              preset=args.preset_d if s.key in ("D", "MR") else None, align_epochs=args.align_epochs,
                              adapt_epochs=args.adapt_epochs, max_steps_per_epoch=args.max_steps_per_epoch,
+                             min_steps_per_epoch=args.min_steps_per_epoch,
                              lr=args.lr, width=args.d_width if s.key in ("D", "MR") else None,
                              batch_size=args.d_batch if s.key in ("D", "MR") else None, compare_no_adv=args.compare_no_adv and s.correspondence,
                              disc_grad_penalty=args.disc_grad_penalty, expert_noise=args.expert_noise,
@@ -201,7 +205,7 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
          "Scale: demos per goal per domain "
          f"{args.demos or args.scale + ' (maze.collect: umaze 167, medium 40, ant medium 20)'}; alignment "
          f"{args.align_epochs} epochs x at most {args.max_steps_per_epoch} steps, adaptation {args.adapt_epochs} "
-         f"epochs, lr {args.lr or 'of the preset (paper 1e-4, maze-d / maze-mr 2e-4)'}, batch 256, width 256 (Maze2D: the paper preset; Maze-D / MR: preset "
+         f"epochs{f' (every epoch at least {args.min_steps_per_epoch} steps)' if args.min_steps_per_epoch else ''}, lr {args.lr or 'of the preset (paper 1e-4, maze-d / maze-mr 2e-4)'}, batch 256, width 256 (Maze2D: the paper preset; Maze-D / MR: preset "
          f"{args.preset_d or 'maze-d / maze-mr'} (Mish, tanh components) at width {args.d_width}, batch {args.d_batch} "
          f"instead of 512/512); "
          f"{args.goals} target goal(s) per maze ({', '.join(f'{k} {list(DEFAULT_TARGET_GOALS[k][:args.goals])}' for k in args.mazes.split(','))}), "

@@ -249,6 +249,26 @@ def test_balanced_batches_and_epoch_length():
     np.testing.assert_allclose(capped["bc_loss"], (np.array(capped["bc_loss_domain0"]) +
                                                    np.array(capped["bc_loss_domain1"])) / 2, rtol=1e-5)
     assert "bc_loss_domain2" not in capped
+    # a floor turns an epoch over small data into several passes; the cap still wins
+    _, floored = trained_tiny(tiny_cfg(batch_size=40, min_steps_per_epoch=25), domains)
+    assert floored["steps"] == [25, 25] and floored["samples"] == [1000, 1000]
+    _, both = trained_tiny(tiny_cfg(batch_size=40, min_steps_per_epoch=4, max_steps_per_epoch=4), domains)
+    assert both["steps"] == [4, 4]
+    model, _ = trained_tiny(tiny_cfg(batch_size=40), domains)
+    assert adapt(model, domains[0], tiny_cfg(batch_size=40, min_steps_per_epoch=30))["steps"] == [30, 30]
+    assert adapt(model, domains[0], tiny_cfg(batch_size=40))["steps"] == [5, 5]  # 200 / 40
+
+
+def test_steps_per_epoch_bounds():
+    from xrobot.align.sampling import check_epoch_bounds, steps_per_epoch
+
+    assert steps_per_epoch(100, 32) == 4  # the last, partial batch is completed from the next pass
+    assert steps_per_epoch(100, 32, cap=3) == 3 and steps_per_epoch(100, 32, floor=10) == 10
+    assert steps_per_epoch(100, 32, floor=2) == 4 and steps_per_epoch(100, 32, cap=6, floor=5) == 5
+    with pytest.raises(XRobotError, match=r"min_steps_per_epoch \(9\) must not exceed max_steps_per_epoch \(5\)"):
+        check_epoch_bounds(9, 5)
+    with pytest.raises(XRobotError, match="min_steps_per_epoch must be None or a positive integer, got 0"):
+        AlignConfig(min_steps_per_epoch=0).validate()
 
 
 def test_progress_callback_gets_every_epoch():

@@ -162,6 +162,11 @@ def test_phase_records_split_the_wall_time_into_the_run_directory_phases():
     assert set(records["align"]["pretraining"]) == {"dynamics", "policy"}
 
 
+def test_min_steps_per_epoch_applies_to_every_phase():
+    _, hist = train_gama(*tiny_domains(), 4, tiny_cfg(dynamics_epochs=1, adapt_epochs=1, min_steps_per_epoch=40))
+    assert {phase: h["steps"] for phase, h in hist.items()} == {p: [40] * len(hist[p]["steps"]) for p in PHASES}
+
+
 # -- data ------------------------------------------------------------------------------------------
 
 def test_transitions_pair_steps_with_their_successor_and_drop_episode_ends():
@@ -265,7 +270,8 @@ def test_config_defaults_validation_and_round_trip():
                                  ("lr", 0.0, "lr"), ("map_hidden", (0,), "map_hidden"),
                                  ("batch_size", 1, "batch_size"),
                                  ("align_epochs", -1, "align_epochs"), ("device", "tpu", "cuda"),
-                                 ("max_steps_per_epoch", 0, "max_steps_per_epoch")):
+                                 ("max_steps_per_epoch", 0, "max_steps_per_epoch"),
+                                 ("min_steps_per_epoch", 0, "min_steps_per_epoch")):
         with pytest.raises(XRobotError) as err:
             GamaConfig(**{field: value}).validate()
         assert needle in str(err.value) and str(value) in str(err.value), field

@@ -154,3 +154,23 @@ def test_disc_grad_penalty_is_a_transfer_option(capsys):
     assert "disc_grad_penalty must be a number >= 0, got -1" in capsys.readouterr().err
     assert maze_main(["maze", "transfer", "--disc-grad-penalty", "-1", "--no-progress"]) == 2
     assert "disc_grad_penalty must be a number >= 0, got -1" in capsys.readouterr().err
+
+
+def test_min_steps_per_epoch_reaches_both_phases_through_every_command(capsys):
+    from maze.cli import main as maze_main
+    from maze.transfer import MazeTransferConfig
+    from xrobot.cli import main
+
+    table = _load("transfer_table")
+    cfg = TransferConfig(**table.parse_variant("ours-s:lam=0.5,min_steps_per_epoch=500")).validate()
+    assert cfg.align_config().min_steps_per_epoch == 500
+    assert TransferConfig(method="gama", min_steps_per_epoch=7).validate().align_config().min_steps_per_epoch == 7
+    assert MazeTransferConfig(method="gama", min_steps_per_epoch=9).validate().align_config().min_steps_per_epoch == 9
+    maze = _load("maze_table")
+    args = maze.parse_args(["--settings", "O", "--mazes", "umaze", "--methods", "ours", "--min-steps-per-epoch", "500"])
+    assert maze.run_config(args, maze.plan(args)[0]).validate().align_config().min_steps_per_epoch == 500
+    assert main(["transfer", "--min-steps-per-epoch", "0", "--no-progress"]) == 2
+    assert "min_steps_per_epoch must be None or a positive integer, got 0" in capsys.readouterr().err
+    assert maze_main(["maze", "transfer", "--min-steps-per-epoch", "600", "--max-steps-per-epoch", "500",
+                      "--no-progress"]) == 2
+    assert "min_steps_per_epoch (600) must not exceed max_steps_per_epoch (500)" in capsys.readouterr().err

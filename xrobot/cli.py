@@ -80,6 +80,9 @@ def _add_transfer(sub) -> None:
     p.add_argument("--align-epochs", type=int, default=None)
     p.add_argument("--adapt-epochs", type=int, default=None)
     p.add_argument("--max-steps-per-epoch", type=int, default=None)
+    p.add_argument("--min-steps-per-epoch", type=int, default=None, metavar="N",
+                   help="at least N gradient steps per epoch, in both phases (several passes over "
+                        "small data; default one pass, the paper's epoch)")
     p.add_argument("--lr", type=float, default=None, help="learning rate (default: the preset's, 1e-4)")
     p.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the task id")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
@@ -101,7 +104,8 @@ def _cmd_transfer(args) -> int:
 
     base = dict(QUICK) if args.quick else {}
     given = {"demos": args.demos, "align_epochs": args.align_epochs, "adapt_epochs": args.adapt_epochs,
-             "max_steps_per_epoch": args.max_steps_per_epoch, "episodes": args.episodes, "lr": args.lr,
+             "max_steps_per_epoch": args.max_steps_per_epoch,
+             "min_steps_per_epoch": args.min_steps_per_epoch, "episodes": args.episodes, "lr": args.lr,
              "video": 0 if args.no_video else args.video}
     base.update({k: v for k, v in given.items() if v is not None})
     cfg = TransferConfig(src=args.src, tgt=args.tgt, target_task=args.target_task, method=args.method,

@@ -80,6 +80,8 @@ class TransferConfig:
     """Override the preset's adaptation epochs."""
     max_steps_per_epoch: int | None = None
     """Cap on gradient steps per epoch (quick runs)."""
+    min_steps_per_epoch: int | None = None
+    """Floor on gradient steps per epoch (``xrobot.align.AlignConfig``): small data, several passes."""
     lr: float | None = None
     """Override the preset's learning rate (every optimiser; GAMA's too)."""
     task_conditioned_disc: bool = True
@@ -141,6 +143,7 @@ class TransferConfig:
     def _epoch_overrides(self) -> dict:
         out = {"seed": self.seed, "device": self.device, "lam": self.lam,
                "max_steps_per_epoch": self.max_steps_per_epoch,
+               "min_steps_per_epoch": self.min_steps_per_epoch,
                "task_conditioned_disc": self.task_conditioned_disc}
         if self.align_epochs is not None:
             out["align_epochs"] = self.align_epochs

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from xrobot.align.sampling import check_epoch_bounds
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["AlignConfig", "ARCHITECTURE_FIELDS", "METHODS", "ACTIVATIONS", "ALIGN_LOSSES",
@@ -114,6 +115,14 @@ class AlignConfig:
     max_steps_per_epoch: int | None = None
     """Cap on optimisation steps per epoch (for smoke runs); ``None`` runs full epochs."""
 
+    min_steps_per_epoch: int | None = None
+    """Floor on optimisation steps per epoch, in both phases: an epoch over less data becomes
+    several passes. ``None``: one pass, the paper's epoch. The paper's epochs run over ~10x the
+    data of a quick run, so its 20 adaptation epochs are ~10x the gradient steps of ours (a
+    single target task's demos: 35-62 steps per epoch here); at 860 steps the maze runs'
+    adaptation can sit on a BC-loss plateau (0.31) it leaves a few thousand steps later
+    (maze/RESULTS.md, session 5). With ``max_steps_per_epoch`` equal, every epoch is that long."""
+
     _PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
         # App. C.3: Maze-D keeps the Maze2D layer counts but widens to 512, Mish + Tanh components.
@@ -149,10 +158,7 @@ class AlignConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise XRobotError(f"{name} must be a non-negative integer, got {value!r}")
-        if self.max_steps_per_epoch is not None and (
-                not isinstance(self.max_steps_per_epoch, int) or self.max_steps_per_epoch < 1):
-            raise XRobotError(f"max_steps_per_epoch must be None or a positive integer, "
-                              f"got {self.max_steps_per_epoch!r}")
+        check_epoch_bounds(self.min_steps_per_epoch, self.max_steps_per_epoch)
         if not self.lam >= 0:  # also rejects NaN
             raise XRobotError(f"lam must be >= 0, got {self.lam!r}")
         if not (isinstance(self.disc_grad_penalty, (int, float)) and self.disc_grad_penalty >= 0):

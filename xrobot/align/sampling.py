@@ -6,7 +6,9 @@ import math
 
 import numpy as np
 
-__all__ = ["IndexStream", "steps_per_epoch"]
+from xrobot.errors import XRobotError
+
+__all__ = ["IndexStream", "steps_per_epoch", "check_epoch_bounds"]
 
 
 class IndexStream:
@@ -34,7 +36,20 @@ class IndexStream:
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
-def steps_per_epoch(n: int, batch: int, cap: int | None = None) -> int:
-    """Steps for one pass over ``n`` samples in batches of ``batch`` (last one completed), capped."""
+def steps_per_epoch(n: int, batch: int, cap: int | None = None, floor: int | None = None) -> int:
+    """Steps for one pass over ``n`` samples in batches of ``batch`` (last one completed), raised
+    to ``floor`` (several passes over small data: batches keep coming from the stream) and then
+    capped at ``cap``."""
     steps = max(1, math.ceil(n / batch))
+    if floor is not None:
+        steps = max(steps, floor)
     return steps if cap is None else min(steps, cap)
+
+
+def check_epoch_bounds(min_steps: int | None, max_steps: int | None) -> None:
+    """Validate a config's ``min_steps_per_epoch`` / ``max_steps_per_epoch`` (None or >= 1, min <= max)."""
+    for name, value in (("min_steps_per_epoch", min_steps), ("max_steps_per_epoch", max_steps)):
+        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
+            raise XRobotError(f"{name} must be None or a positive integer, got {value!r}")
+    if min_steps is not None and max_steps is not None and min_steps > max_steps:
+        raise XRobotError(f"min_steps_per_epoch ({min_steps}) must not exceed max_steps_per_epoch ({max_steps})")

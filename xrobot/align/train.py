@@ -89,7 +89,8 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     Each step draws ``batch_size // D`` samples from *every* domain (balanced, because the domains'
     datasets may differ in size and the discriminator must not learn the prior). One epoch is one
     pass over the largest domain's data: ``ceil(N_max / (batch_size // D))`` steps (capped by
-    ``cfg.max_steps_per_epoch``); smaller domains cycle through their data more often.
+    ``cfg.max_steps_per_epoch``, raised to ``cfg.min_steps_per_epoch``); smaller domains cycle
+    through their data more often.
 
     One step, in order:
       1. encode each domain's batch: ``z = phi(s, d)``;
@@ -126,7 +127,8 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     tensors = [_Tensors(d, device) for d in sorted(domains, key=lambda d: d.domain)]
     per_domain = max(1, cfg.batch_size // len(tensors))
     streams = [IndexStream(t.n, per_domain, rng) for t in tensors]
-    steps = steps_per_epoch(max(t.n for t in tensors), per_domain, cfg.max_steps_per_epoch)
+    steps = steps_per_epoch(max(t.n for t in tensors), per_domain, cfg.max_steps_per_epoch,
+                            cfg.min_steps_per_epoch)
     dom_ids = torch.cat([torch.full((per_domain,), t.domain, dtype=torch.long, device=device)
                          for t in tensors])
 
@@ -205,7 +207,8 @@ def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None 
     once for the whole dataset instead of at every step.
 
     One epoch is one pass over the data in batches of ``batch_size`` (capped by
-    ``max_steps_per_epoch``). Returns per-epoch ``bc_loss, steps, samples, wall_s, samples_per_s``.
+    ``max_steps_per_epoch``, raised to ``min_steps_per_epoch``). Returns per-epoch ``bc_loss,
+    steps, samples, wall_s, samples_per_s``.
     """
     cfg = (cfg or model.cfg).validate()
     cfg.check_architecture(model.cfg)
@@ -219,7 +222,7 @@ def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None 
     t = _Tensors(data, device)
     batch = min(cfg.batch_size, t.n)
     stream = IndexStream(t.n, batch, rng)
-    steps = steps_per_epoch(t.n, batch, cfg.max_steps_per_epoch)
+    steps = steps_per_epoch(t.n, batch, cfg.max_steps_per_epoch, cfg.min_steps_per_epoch)
     opt = torch.optim.Adam(model.policy_net.parameters(), lr=cfg.lr)
     history: History = {}
 

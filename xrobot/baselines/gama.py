@@ -83,7 +83,7 @@ from torch import nn
 from xrobot.align.checkpoint import LoadedPolicy, read_payload, restore, write_payload
 from xrobot.align.data import DomainData, Normalizer, check_domain_data
 from xrobot.align.runtime import resolve_device, seed_everything
-from xrobot.align.sampling import IndexStream, steps_per_epoch
+from xrobot.align.sampling import IndexStream, check_epoch_bounds, steps_per_epoch
 from xrobot.align.train import frozen
 from xrobot.errors import XRobotError, bad_choice
 
@@ -173,6 +173,9 @@ class GamaConfig:
     max_steps_per_epoch: int | None = None
     """Cap on optimisation steps per epoch in every phase (smoke runs); ``None`` = full epochs."""
 
+    min_steps_per_epoch: int | None = None
+    """Floor on optimisation steps per epoch in every phase (``xrobot.align.AlignConfig``'s)."""
+
     def __post_init__(self) -> None:
         # JSON turns tuples into lists; keep tuples so configs compare equal after a round trip.
         for name in ("map_hidden", "disc_hidden", "dyn_hidden", "policy_hidden"):
@@ -201,10 +204,7 @@ class GamaConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise XRobotError(f"{name} must be a non-negative integer, got {value!r}")
-        if self.max_steps_per_epoch is not None and (
-                not isinstance(self.max_steps_per_epoch, int) or self.max_steps_per_epoch < 1):
-            raise XRobotError(f"max_steps_per_epoch must be None or a positive integer, "
-                              f"got {self.max_steps_per_epoch!r}")
+        check_epoch_bounds(self.min_steps_per_epoch, self.max_steps_per_epoch)
         if not self.lam >= 0:  # also rejects NaN
             raise XRobotError(f"lam must be >= 0, got {self.lam!r}")
         if not self.lr > 0:
@@ -530,7 +530,8 @@ def fit_dynamics(model: GamaModel, tgt_proxy: DomainData, cfg: GamaConfig | None
 
     with frozen(model.state_map, model.action_map, model.policy_net, model.discriminator):
         return _run_epochs("dynamics", cfg.dynamics_epochs,
-                           steps_per_epoch(len(tr), batch, cfg.max_steps_per_epoch), batch,
+                           steps_per_epoch(len(tr), batch, cfg.max_steps_per_epoch,
+                                           cfg.min_steps_per_epoch), batch,
                            ("dyn_loss", "identity_loss"), step, progress)
 
 
@@ -553,9 +554,8 @@ def _bc_policy(model: GamaModel, data: DomainData, cfg: GamaConfig, phase: str, 
         return loss.detach().unsqueeze(0)
 
     with frozen(model.state_map, model.action_map, model.dynamics, model.discriminator):
-        return _run_epochs(phase, epochs, steps_per_epoch(len(data), batch,
-                                                          cfg.max_steps_per_epoch),
-                           batch, ("bc_loss",), step, progress)
+        steps = steps_per_epoch(len(data), batch, cfg.max_steps_per_epoch, cfg.min_steps_per_epoch)
+        return _run_epochs(phase, epochs, steps, batch, ("bc_loss",), step, progress)
 
 
 def fit_source_policy(model: GamaModel, src_proxy: DomainData, cfg: GamaConfig | None = None,
@@ -606,7 +606,8 @@ def align_maps(model: GamaModel, src_proxy: DomainData, tgt_proxy: DomainData,
     rng = _rng(cfg, "align")
     real_stream = IndexStream(len(real), per_domain, rng)
     tgt_stream = IndexStream(len(tgt_proxy), per_domain, rng)
-    steps = steps_per_epoch(max(len(real), len(tgt_proxy)), per_domain, cfg.max_steps_per_epoch)
+    steps = steps_per_epoch(max(len(real), len(tgt_proxy)), per_domain, cfg.max_steps_per_epoch,
+                            cfg.min_steps_per_epoch)
     map_opt = torch.optim.Adam([*model.state_map.parameters(), *model.action_map.parameters()],
                                lr=cfg.lr)
     disc_opt = torch.optim.Adam(model.discriminator.parameters(), lr=cfg.lr)
