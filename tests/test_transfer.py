@@ -50,6 +50,39 @@ def test_target_robot_never_gets_target_task_demos(tiny_run):
         assert f.count_by_task() == {k: 2 for k in range(9)}
 
 
+def test_align_from_reuses_the_alignment_and_reproduces_the_run(tiny_run, tmp_path):
+    """Adapting the saved alignment again, with the run's own options, gives its checkpoint
+    bit for bit: aligned.pt is the model exactly as alignment left it."""
+    import torch
+
+    cfg, metrics = tiny_run
+    again = TransferConfig(**{**cfg.__dict__, "out": str(tmp_path / "again"), "align_from": cfg.out,
+                              "episodes": 1, "video": 0})
+    m = run_transfer(again)
+    first = torch.load(RunDir(cfg.out).checkpoint, weights_only=True)["model_state"]
+    second = torch.load(RunDir(again.out).checkpoint, weights_only=True)["model_state"]
+    assert first.keys() == second.keys() and all(torch.equal(first[k], second[k]) for k in first)
+    align = m["phases"]["align"]
+    assert align["seconds"] == 0.0 and align["reused_from"] == cfg.out and align["config"]["lam"] == cfg.lam
+    assert align["history"] == json.loads(RunDir(cfg.out).metrics.read_text())["phases"]["align"]["history"]
+    assert "reused from" in RunDir(again.out).report.read_text()
+    assert not RunDir(again.out).aligned.exists()  # nothing new was aligned
+
+
+def test_align_from_refuses_what_the_alignment_cannot_serve(tiny_run, tmp_path):
+    cfg, _ = tiny_run
+    base = {**cfg.__dict__, "out": str(tmp_path / "x")}
+    for change, needle in (({"target_task": 3}, r"aligned on tasks \[0, 1, 2, 3, 5, 6, 7, 8\], target task 3 "
+                                                r"among them.*valid target tasks: \[4\]"),
+                           ({"method": "ours"}, r"aligned with method 'ours-s', this run has 'ours'"),
+                           ({"method": "gama"}, r"GAMA.*valid methods: ours, ours-s"),
+                           ({"proxy_tasks_used": [0, 1]}, r"--proxy-tasks \[0, 1\]: the alignment"),
+                           ({"align_from": str(tmp_path / "none")}, r"neither a run directory holding aligned.pt")):
+        with pytest.raises(XRobotError, match=needle):
+            TransferConfig(**{**base, "align_from": cfg.out, **change}).validate()
+    assert not (tmp_path / "x").exists()
+
+
 def test_evaluate_from_run_directory_alone(tiny_run, tmp_path):
     import shutil
 

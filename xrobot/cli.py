@@ -93,6 +93,8 @@ def _add_transfer(sub) -> None:
                    help="weight of an R1 gradient penalty on the discriminator (default 0, the paper's objective)")
     p.add_argument("--no-bc", action="store_true", help="alignment without BC (adversarial only)")
     p.add_argument("--proxy-tasks", default=None, help="proxy tasks for alignment (default: all others)")
+    p.add_argument("--align-from", default=None, metavar="RUN_DIR",
+                   help="reuse RUN_DIR's alignment (its aligned.pt): only adapt, evaluate, report")
     p.add_argument("--quick", action="store_true",
                    help="small defaults for a first run: " + ", ".join(f"{k}={v}" for k, v in QUICK.items()))
     p.add_argument("--no-progress", action="store_true")
@@ -114,7 +116,8 @@ def _cmd_transfer(args) -> int:
                          preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
                          threads=args.threads, align_loss=args.align_loss, adv_form=args.adv_form,
                          disc_grad_penalty=args.disc_grad_penalty, use_bc=not args.no_bc,
-                         proxy_tasks_used=args.proxy_tasks, source_episodes=args.source_episodes,
+                         proxy_tasks_used=args.proxy_tasks, align_from=args.align_from,
+                         source_episodes=args.source_episodes,
                          progress=not args.no_progress, **base)
     if args.quick and args.out is None:  # keep quick runs apart from full runs of the same name
         cfg.validate()

@@ -5,6 +5,7 @@ A run directory holds everything about one run:
     config.json        the resolved TransferConfig and AlignConfig
     status.json        "running" / "complete" / "interrupted" / "failed", with the phases done
     checkpoint.pt      self-contained: weights, configs, normalisation, env metadata
+    aligned.pt         the model as alignment left it (before adaptation), for --align-from
     metrics.json       success rate with its episodes, losses per epoch, discriminator accuracy,
                        wall time per phase, training throughput
     videos/            one mp4 per evaluated rollout
@@ -98,6 +99,11 @@ class TransferConfig:
     """BC during alignment; False is the adversarial-only ablation (paper Table 4)."""
     proxy_tasks_used: list[int] | None = None
     """Proxy tasks used for alignment (default: all eight other tasks; fewer: paper Fig. 9-11)."""
+    align_from: str | None = None
+    """Reuse the alignment of this run directory (its ``aligned.pt``: encoder, decoder and common
+    policy as alignment left them, and its normalisers) instead of aligning: the run then adapts,
+    evaluates and reports, in seconds instead of minutes. Robots, controller, method and model
+    must be the alignment's, and the target task one it did not align on."""
     threads: int = 1
     """torch CPU threads. 1 by default: with 2 cores shared with the simulator, more threads
     measured slower here (549 vs ~5000 samples/s with 2 threads under load)."""
@@ -129,10 +135,32 @@ class TransferConfig:
                                   f"the tasks other than the target task {self.target_task}")
         if self.lam < 0:
             raise XRobotError(f"--lam must be >= 0, got {self.lam}")
+        if self.align_from is not None:
+            self._adopt_alignment_tasks()
         if self.out is None:
             self.out = str(Path("runs") / f"{self.src}-{self.tgt}_{self.method}_lam{self.lam:g}"
                                           f"_task{self.target_task}_seed{self.seed}")
         return self
+
+    def _adopt_alignment_tasks(self) -> None:
+        """With ``align_from``: its proxy tasks are this run's; refuse a target task among them."""
+        if self.method == "gama":
+            raise XRobotError("--align-from reuses the method's alignment; GAMA's maps are trained with "
+                              "its source policy and cannot be reused (valid methods: ours, ours-s)")
+        path, meta = _alignment_file(self.align_from)
+        for key in ("src", "tgt", "controller", "method"):
+            if meta.get(key) != getattr(self, key):
+                raise XRobotError(f"--align-from {str(path)!r} aligned with {key} {meta.get(key)!r}, this run "
+                                  f"has {getattr(self, key)!r}: they must match")
+        tasks = meta["proxy_tasks"]
+        if self.proxy_tasks_used is not None and list(self.proxy_tasks_used) != tasks:
+            raise XRobotError(f"--proxy-tasks {self.proxy_tasks_used}: the alignment of {str(path)!r} used "
+                              f"{tasks} (omit --proxy-tasks with --align-from)")
+        if self.target_task in tasks:
+            raise XRobotError(f"--align-from {str(path)!r} aligned on tasks {tasks}, target task "
+                              f"{self.target_task} among them: the target robot has shown it, not zero-shot; "
+                              f"valid target tasks: {[k for k in range(NUM_TASKS) if k not in tasks]}")
+        self.proxy_tasks_used = list(tasks)
 
     @property
     def proxy_tasks(self) -> list[int]:
@@ -250,13 +278,15 @@ def run_transfer(cfg: TransferConfig) -> dict:
         device = resolve_device(acfg.device)
         if cfg.progress:
             print(f"training on {device}", file=sys.stderr)
-        normalizers = fit_normalizers([src_proxy, tgt_proxy])
+        aligned = _load_alignment(cfg, acfg, layouts) if cfg.align_from else None
+        normalizers = aligned.normalizers if aligned else fit_normalizers([src_proxy, tgt_proxy])
         data = [normalizers[0].apply(src_proxy), normalizers[1].apply(tgt_proxy),
                 normalizers[0].apply(src_target)]
         if cfg.method == "gama":
             model, save = _train_gama(cfg, acfg, data, metrics, run, phases)
         else:
-            model, save = _train_method(cfg, acfg, data, metrics, run, phases, device)
+            model, save = _train_method(cfg, acfg, data, metrics, run, phases, device,
+                                        normalizers, _alignment_meta(cfg, layouts), aligned)
 
         spec = {role: EnvSpec(robot=robot, controller=cfg.controller, task_id=cfg.target_task).validate()
                 for role, robot in (("src", cfg.src), ("tgt", cfg.tgt))}
@@ -295,17 +325,68 @@ def run_transfer(cfg: TransferConfig) -> dict:
         raise
 
 
-def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, phases: list, device):
-    """The paper's method: alignment on both robots' proxy tasks, then adaptation."""
+def _alignment_meta(cfg: TransferConfig, layouts) -> dict:
+    """What an alignment depends on, stored in ``aligned.pt`` and checked by ``--align-from``."""
+    return {"src": cfg.src, "tgt": cfg.tgt, "controller": cfg.controller, "method": cfg.method,
+            "proxy_tasks": cfg.proxy_tasks, "demos": cfg.demos, "seed": cfg.seed,
+            "state_layouts": {cfg.src: layouts["src"].to_json(), cfg.tgt: layouts["tgt"].to_json()}}
+
+
+def _alignment_file(align_from: str) -> tuple[Path, dict]:
+    """``align_from``'s ``aligned.pt`` (a run directory or the file) and its alignment meta."""
+    from xrobot.align.checkpoint import read_payload
+
+    path = Path(align_from)
+    path = path / "aligned.pt" if path.is_dir() else path
+    if not path.is_file():
+        raise XRobotError(f"--align-from {align_from!r} is neither a run directory holding aligned.pt "
+                          f"nor such a file (runs with --method ours or ours-s write one after alignment)")
+    meta = json.loads(read_payload(path).get("meta_json", "{}")).get("alignment")
+    if not meta:
+        raise XRobotError(f"--align-from {str(path)!r} is not an alignment checkpoint (aligned.pt)")
+    return path, meta
+
+
+def _load_alignment(cfg: TransferConfig, acfg, layouts):
+    """The ``aligned.pt`` of ``cfg.align_from``, refused unless this run can use it."""
+    from xrobot.align import load_checkpoint
+
+    path, have = _alignment_file(cfg.align_from)  # robots, method, tasks: checked by validate()
+    if have["state_layouts"] != _alignment_meta(cfg, layouts)["state_layouts"]:
+        raise XRobotError(f"--align-from {str(path)!r}: its robots' state layouts differ from this "
+                          f"run's demo files (collected by another xrobot version?)")
+    aligned = load_checkpoint(path)
+    acfg.check_architecture(aligned.config)
+    return aligned
+
+
+def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, phases: list, device,
+                  normalizers, alignment_meta: dict, aligned=None):
+    """The paper's method: alignment on both robots' proxy tasks (or ``aligned``'s, reused), then
+    adaptation. The model as alignment left it is saved to ``aligned.pt`` for ``--align-from``."""
     from xrobot.align import LatentPolicyModel, adapt, align, save_checkpoint
 
     src_proxy, tgt_proxy, src_target = data
-    model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
-                              [src_proxy.action_dim, tgt_proxy.action_dim], NUM_TASKS, acfg)
-    t = time.time()
-    hist = align(model, [src_proxy, tgt_proxy], acfg, progress=epoch_progress("align", cfg.progress))
-    metrics["phases"]["align"] = {"seconds": time.time() - t, "history": hist}
-    metrics["throughput"] = _throughput(model, hist, device)
+    if aligned is None:
+        model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
+                                  [src_proxy.action_dim, tgt_proxy.action_dim], NUM_TASKS, acfg)
+        t = time.time()
+        hist = align(model, [src_proxy, tgt_proxy], acfg, progress=epoch_progress("align", cfg.progress))
+        metrics["phases"]["align"] = {"seconds": time.time() - t, "history": hist}
+        metrics["throughput"] = _throughput(model, hist, device)
+        save_checkpoint(run.aligned, model, acfg, normalizers,
+                        {"alignment": alignment_meta, "align_phase": metrics["phases"]["align"],
+                         "throughput": metrics["throughput"], "xrobot_version": __version__})
+    else:
+        model = aligned.model.to(device)
+        reused = aligned.meta.get("align_phase", {})
+        # the alignment's own training options (lam, its loss, ...) are recorded beside this run's
+        metrics["phases"]["align"] = {"seconds": 0.0, "reused_from": str(Path(cfg.align_from)),
+                                      "reused_seconds": reused.get("seconds"),
+                                      "config": aligned.config.to_dict(),
+                                      "history": reused.get("history", {})}
+        if "throughput" in aligned.meta:
+            metrics["throughput"] = aligned.meta["throughput"]
     phases.append("align")
     run.set_status("running", phases=phases)
     t = time.time()
@@ -389,6 +470,10 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
         rows.append((f"success on the source robot ({cfg.get('src')})",
                      f"{se['success_rate']:.3f} ({se['num_episodes']} episodes, {se['num_unstable']} unstable)"))
     al = ph.get("align", {}).get("history", {})
+    if "reused_from" in ph.get("align", {}):
+        a = ph["align"]
+        rows.append(("alignment", f"reused from {a['reused_from']} (lam {a['config']['lam']:g}, "
+                                  f"{a['config']['align_loss']}; aligned in {a.get('reused_seconds') or 0:.0f} s)"))
     if al.get("disc_accuracy"):
         rows.append(("final discriminator accuracy", f"{al['disc_accuracy'][-1]:.3f}"))
     tp = metrics.get("throughput")

@@ -22,6 +22,7 @@ class RunDir:
         self.config = self.path / "config.json"
         self.status = self.path / "status.json"
         self.checkpoint = self.path / "checkpoint.pt"
+        self.aligned = self.path / "aligned.pt"  # the model right after alignment (method runs)
         self.metrics = self.path / "metrics.json"
         self.videos = self.path / "videos"
         self.report = self.path / "report.html"
