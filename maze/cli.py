@@ -88,6 +88,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     t.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the goal id")
     t.add_argument("--disc-grad-penalty", type=float, default=0.0, metavar="GAMMA",
                    help="weight of an R1 gradient penalty on the discriminator (default 0, the paper's objective)")
+    t.add_argument("--align-from", default=None, metavar="RUN_DIR",
+                   help="reuse RUN_DIR's alignment (its aligned.pt): only adapt, evaluate, score, report")
     t.add_argument("--compare-no-adv", action="store_true",
                    help="also align a lam=0 twin for the latent picture and its alignment score")
     t.add_argument("--no-score", action="store_true", help="skip the alignment score")
@@ -167,7 +169,7 @@ def _cmd_transfer(args) -> int:
                              data_dir=args.data_dir, expert_noise=args.expert_noise,
                              device=args.device, threads=args.threads,
                              preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
-                             disc_grad_penalty=args.disc_grad_penalty,
+                             disc_grad_penalty=args.disc_grad_penalty, align_from=args.align_from,
                              compare_no_adv=args.compare_no_adv, score=not args.no_score,
                              picture=not args.no_picture, embedding=args.embedding,
                              progress=not args.no_progress, **base)

@@ -7,6 +7,7 @@ The run directory has the robot case's shape (:class:`xrobot.transfer.RunDir`)::
     status.json      "running" / "complete" / "interrupted" / "failed", with the phases done
     checkpoint.pt    self-contained (xrobot.align.save_checkpoint): weights, configs, normalisers,
                      and meta (setting, maze, domains, target goal, layouts, env_args)
+    aligned.pt       the model as alignment left it (ours / ours-s), for ``--align-from``
     metrics.json     success rates with their episodes, losses per epoch, discriminator accuracy,
                      wall time per phase, throughput, alignment score, latent-space picture info
     videos/          one mp4 per recorded evaluation episode (target domain)
@@ -125,6 +126,9 @@ class MazeTransferConfig:
     """Also align a lam = 0 twin (same data and seed) for the picture's "without adversarial" panel
     and its alignment score (doubles the alignment time)."""
     embedding: str = "tsne"
+    align_from: str | None = None
+    """Reuse this run directory's alignment (``aligned.pt``) instead of aligning: only adapt,
+    evaluate, score and report. Setting, maze, method, target goal and demos must be its."""
     threads: int | None = None
     """torch CPU threads (None: torch's default)."""
     progress: bool = True
@@ -155,6 +159,8 @@ class MazeTransferConfig:
             raise XRobotError(f"--lam must be >= 0, got {self.lam}")
         if self.embedding not in ("tsne", "pca"):
             raise bad_choice("embedding", self.embedding, ("tsne", "pca"))
+        if self.align_from is not None:
+            self._check_alignment()
         if self.out is None:
             self.out = str(Path("runs") / "maze" / (f"{self.setting}_{self.maze}_{self.method}_lam{self.lam:g}"
                                                     f"_goal{self.target_goal}_seed{self.seed}"))
@@ -163,6 +169,23 @@ class MazeTransferConfig:
     @property
     def proxy_goals(self) -> list[int]:
         return [k for k in range(num_tasks(self.maze)) if k != self.target_goal]
+
+    def _alignment_key(self) -> dict:
+        """What an alignment depends on (stored in ``aligned.pt``; ``--align-from`` must match it)."""
+        return {"setting": self.setting, "maze": self.maze, "method": self.method,
+                "proxy_goals": self.proxy_goals, "demos": self.demos, "expert_noise": self.expert_noise}
+
+    def _check_alignment(self) -> None:
+        from xrobot.align import read_alignment_meta
+
+        if self.method == "gama":
+            raise XRobotError("--align-from reuses the method's alignment; GAMA's maps are trained with "
+                              "its source policy and cannot be reused (valid methods: ours, ours-s)")
+        path, have = read_alignment_meta(self.align_from)
+        for key, want in self._alignment_key().items():
+            if have.get(key) != want:
+                raise XRobotError(f"--align-from {str(path)!r} aligned with {key} {have.get(key)!r}, this "
+                                  f"run has {want!r}: they must match")
 
     def align_config(self, lam: float | None = None):
         """The run's model/training config: xrobot.align's, or GAMA's for ``gama``."""
@@ -565,7 +588,8 @@ def run_maze_transfer(cfg: MazeTransferConfig) -> dict:
 
 
 def _run(cfg: MazeTransferConfig) -> dict:
-    from xrobot.align import LatentPolicyModel, LoadedPolicy, adapt, align, fit_normalizers, save_checkpoint
+    from xrobot.align import (LatentPolicyModel, LoadedPolicy, adapt, align, fit_normalizers, load_checkpoint,
+                              read_alignment_meta, reused_alignment_record, save_alignment, save_checkpoint)
     from xrobot.align.runtime import resolve_device, seed_everything
 
     s = get_setting(cfg.setting)
@@ -596,18 +620,27 @@ def _run(cfg: MazeTransferConfig) -> dict:
         if cfg.progress:
             print(f"training on {device}", file=sys.stderr)
         n_tasks = num_tasks(cfg.maze)
-        normalizers = fit_normalizers([src_proxy, tgt_proxy])
+        aligned = load_checkpoint(read_alignment_meta(cfg.align_from)[0]) if cfg.align_from else None
+        if aligned is not None:
+            acfg.check_architecture(aligned.config)
+        normalizers = aligned.normalizers if aligned else fit_normalizers([src_proxy, tgt_proxy])
         data = [normalizers[SOURCE].apply(src_proxy), normalizers[TARGET].apply(tgt_proxy)]
         src_target_n = normalizers[SOURCE].apply(src_target)
         if cfg.method == "gama":
             model, save, loaded_cls = _train_gama(cfg, acfg, data, src_target_n, n_tasks, done)
+        elif aligned is not None:
+            model = aligned.model.to(device)
+            metrics["phases"]["align"] = reused_alignment_record(aligned, cfg.align_from)
+            phases.append("align")
         else:
             model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
                                       [src_proxy.action_dim, tgt_proxy.action_dim], n_tasks, acfg)
             t = time.time()
             hist = align(model, data, acfg, progress=epoch_progress("align", cfg.progress))
             done("align", t, history=hist)
-
+            save_alignment(run.aligned, model, acfg, normalizers, cfg._alignment_key(),
+                           metrics["phases"]["align"], xrobot_version=__version__)
+        if cfg.method != "gama":
             t = time.time()
             hist = adapt(model, src_target_n, acfg, progress=epoch_progress("adapt", cfg.progress))
             done("adapt", t, history=hist)
@@ -747,6 +780,10 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
                      f"{a['source_action_mse']:.3f}, do-nothing {a['zero_action_mse']:.3f}; target decoder on "
                      f"source latent actions {a['cross_decoded_action_mse']:.3f}"))
     al = ph.get("align", {}).get("history", {})
+    if "reused_from" in ph.get("align", {}):
+        a = ph["align"]
+        rows.append(("alignment", f"reused from {a['reused_from']} (lam {a['config']['lam']:g}; aligned in "
+                                  f"{a.get('reused_seconds') or 0:.0f} s)"))
     if al.get("disc_accuracy"):
         rows.append(("final discriminator accuracy", f"{al['disc_accuracy'][-1]:.3f}"))
     if al.get("samples_per_s"):

@@ -82,6 +82,29 @@ def test_diagnose_records_and_recomputes_the_action_errors(tiny_run, capsys):
     assert "action MSE on the target goal" in (pathlib.Path(cfg.out) / "report.html").read_text()
 
 
+def test_align_from_reproduces_the_run_and_refuses_another_goal(tiny_run, tmp_path):
+    import dataclasses
+
+    import torch
+
+    from xrobot.report import RunDir
+
+    cfg, _ = tiny_run
+    again = dataclasses.replace(cfg, out=str(tmp_path / "again"), align_from=cfg.out, episodes=1,
+                                source_episodes=0, video=0, compare_no_adv=False, picture=False)
+    m = run_maze_transfer(again)
+    first = torch.load(RunDir(cfg.out).checkpoint, weights_only=True)["model_state"]
+    second = torch.load(RunDir(again.out).checkpoint, weights_only=True)["model_state"]
+    assert all(torch.equal(first[k], second[k]) for k in first)  # adaptation from the same start
+    assert m["phases"]["align"]["reused_from"] == cfg.out and m["phases"]["align"]["seconds"] == 0.0
+    assert m["action_transfer"] == pytest.approx(json.loads((tmp_path / "again" / "metrics.json").read_text())
+                                                 ["action_transfer"])
+    with pytest.raises(XRobotError, match=r"aligned with proxy_goals \[0, 1, 2, 3, 5, 6\], this run has"):
+        dataclasses.replace(again, target_goal=3).validate()
+    with pytest.raises(XRobotError, match=r"aligned with method 'ours-s', this run has 'ours'"):
+        dataclasses.replace(again, method="ours").validate()
+
+
 def test_action_transfer_of_an_exactly_transferring_model_is_its_source_error():
     """A model whose target encoder undoes OA's x/y swap and whose target head undoes its negation
     acts in the target exactly as in the source: zero-shot error = source error, no latent gap."""

@@ -147,7 +147,9 @@ class TransferConfig:
         if self.method == "gama":
             raise XRobotError("--align-from reuses the method's alignment; GAMA's maps are trained with "
                               "its source policy and cannot be reused (valid methods: ours, ours-s)")
-        path, meta = _alignment_file(self.align_from)
+        from xrobot.align import read_alignment_meta
+
+        path, meta = read_alignment_meta(self.align_from)
         for key in ("src", "tgt", "controller", "method"):
             if meta.get(key) != getattr(self, key):
                 raise XRobotError(f"--align-from {str(path)!r} aligned with {key} {meta.get(key)!r}, this run "
@@ -332,26 +334,11 @@ def _alignment_meta(cfg: TransferConfig, layouts) -> dict:
             "state_layouts": {cfg.src: layouts["src"].to_json(), cfg.tgt: layouts["tgt"].to_json()}}
 
 
-def _alignment_file(align_from: str) -> tuple[Path, dict]:
-    """``align_from``'s ``aligned.pt`` (a run directory or the file) and its alignment meta."""
-    from xrobot.align.checkpoint import read_payload
-
-    path = Path(align_from)
-    path = path / "aligned.pt" if path.is_dir() else path
-    if not path.is_file():
-        raise XRobotError(f"--align-from {align_from!r} is neither a run directory holding aligned.pt "
-                          f"nor such a file (runs with --method ours or ours-s write one after alignment)")
-    meta = json.loads(read_payload(path).get("meta_json", "{}")).get("alignment")
-    if not meta:
-        raise XRobotError(f"--align-from {str(path)!r} is not an alignment checkpoint (aligned.pt)")
-    return path, meta
-
-
 def _load_alignment(cfg: TransferConfig, acfg, layouts):
     """The ``aligned.pt`` of ``cfg.align_from``, refused unless this run can use it."""
-    from xrobot.align import load_checkpoint
+    from xrobot.align import load_checkpoint, read_alignment_meta
 
-    path, have = _alignment_file(cfg.align_from)  # robots, method, tasks: checked by validate()
+    path, have = read_alignment_meta(cfg.align_from)  # robots, method, tasks: checked by validate()
     if have["state_layouts"] != _alignment_meta(cfg, layouts)["state_layouts"]:
         raise XRobotError(f"--align-from {str(path)!r}: its robots' state layouts differ from this "
                           f"run's demo files (collected by another xrobot version?)")
@@ -364,7 +351,8 @@ def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, p
                   normalizers, alignment_meta: dict, aligned=None):
     """The paper's method: alignment on both robots' proxy tasks (or ``aligned``'s, reused), then
     adaptation. The model as alignment left it is saved to ``aligned.pt`` for ``--align-from``."""
-    from xrobot.align import LatentPolicyModel, adapt, align, save_checkpoint
+    from xrobot.align import (LatentPolicyModel, adapt, align, reused_alignment_record, save_alignment,
+                              save_checkpoint)
 
     src_proxy, tgt_proxy, src_target = data
     if aligned is None:
@@ -374,17 +362,11 @@ def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, p
         hist = align(model, [src_proxy, tgt_proxy], acfg, progress=epoch_progress("align", cfg.progress))
         metrics["phases"]["align"] = {"seconds": time.time() - t, "history": hist}
         metrics["throughput"] = _throughput(model, hist, device)
-        save_checkpoint(run.aligned, model, acfg, normalizers,
-                        {"alignment": alignment_meta, "align_phase": metrics["phases"]["align"],
-                         "throughput": metrics["throughput"], "xrobot_version": __version__})
+        save_alignment(run.aligned, model, acfg, normalizers, alignment_meta, metrics["phases"]["align"],
+                       throughput=metrics["throughput"], xrobot_version=__version__)
     else:
         model = aligned.model.to(device)
-        reused = aligned.meta.get("align_phase", {})
-        # the alignment's own training options (lam, its loss, ...) are recorded beside this run's
-        metrics["phases"]["align"] = {"seconds": 0.0, "reused_from": str(Path(cfg.align_from)),
-                                      "reused_seconds": reused.get("seconds"),
-                                      "config": aligned.config.to_dict(),
-                                      "history": reused.get("history", {})}
+        metrics["phases"]["align"] = reused_alignment_record(aligned, cfg.align_from)
         if "throughput" in aligned.meta:
             metrics["throughput"] = aligned.meta["throughput"]
     phases.append("align")

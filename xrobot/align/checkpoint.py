@@ -20,7 +20,11 @@ from xrobot.align.models import LatentPolicyModel
 from xrobot.align.runtime import resolve_device
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["FORMAT_VERSION", "save_checkpoint", "load_checkpoint", "LoadedPolicy"]
+__all__ = ["FORMAT_VERSION", "save_checkpoint", "load_checkpoint", "LoadedPolicy", "ALIGNED_FILE",
+           "save_alignment", "read_alignment_meta", "reused_alignment_record"]
+
+#: A run directory's model as alignment left it (before adaptation): ``--align-from`` reuses it.
+ALIGNED_FILE = "aligned.pt"
 
 #: Bump when the layout of the file or the meaning of a stored field changes.
 FORMAT_VERSION = 1
@@ -161,3 +165,37 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
     """Rebuild the model stored at ``path`` from its own dims and config and load its weights."""
     return restore(read_payload(path), _KIND, FORMAT_VERSION, AlignConfig, LatentPolicyModel,
                    LoadedPolicy, path, device)
+
+
+# -- a saved alignment (``aligned.pt``) --------------------------------------------------------------
+def save_alignment(path: str | Path, model: LatentPolicyModel, cfg: AlignConfig,
+                   normalizers: list[Normalizer], alignment: dict[str, Any], align_phase: dict,
+                   **meta: Any) -> Path:
+    """Save ``model`` as alignment left it. ``alignment`` is what the alignment depends on
+    (domains, method, proxy tasks, data: checked by whoever reuses it), ``align_phase`` the run's
+    ``metrics["phases"]["align"]`` (seconds, history), copied into the reusing run's metrics."""
+    return save_checkpoint(path, model, cfg, normalizers,
+                           {"alignment": alignment, "align_phase": align_phase, **meta})
+
+
+def read_alignment_meta(align_from: str | Path) -> tuple[Path, dict[str, Any]]:
+    """``align_from``'s :data:`ALIGNED_FILE` (a run directory or the file itself) and the
+    ``alignment`` dict it was saved with; reads the file's metadata only, not the model."""
+    path = Path(align_from)
+    path = path / ALIGNED_FILE if path.is_dir() else path
+    if not path.is_file():
+        raise XRobotError(f"--align-from {str(align_from)!r} is neither a run directory holding "
+                          f"{ALIGNED_FILE} nor such a file (runs with --method ours or ours-s write "
+                          f"one after alignment)")
+    meta = json.loads(read_payload(path).get("meta_json", "{}")).get("alignment")
+    if not meta:
+        raise XRobotError(f"--align-from {str(path)!r} is not an alignment checkpoint ({ALIGNED_FILE})")
+    return path, meta
+
+
+def reused_alignment_record(aligned: LoadedPolicy, align_from: str | Path) -> dict[str, Any]:
+    """``metrics["phases"]["align"]`` of a run that reused ``aligned``: no time spent, the
+    alignment's own training options (lam, loss, ...) and its history beside this run's."""
+    phase = aligned.meta.get("align_phase", {})
+    return {"seconds": 0.0, "reused_from": str(align_from), "reused_seconds": phase.get("seconds"),
+            "config": aligned.config.to_dict(), "history": phase.get("history", {})}

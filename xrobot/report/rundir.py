@@ -22,7 +22,7 @@ class RunDir:
         self.config = self.path / "config.json"
         self.status = self.path / "status.json"
         self.checkpoint = self.path / "checkpoint.pt"
-        self.aligned = self.path / "aligned.pt"  # the model right after alignment (method runs)
+        self.aligned = self.path / "aligned.pt"  # xrobot.align.ALIGNED_FILE: the model as alignment left it
         self.metrics = self.path / "metrics.json"
         self.videos = self.path / "videos"
         self.report = self.path / "report.html"
