@@ -102,11 +102,12 @@ def plan(args) -> list[dict]:
     return runs
 
 
-#: Config fields that change a run's result: a complete run directory made with other values
-#: is not silently reused for this table (see ``check_reused``).
-RESULT_FIELDS = ("setting", "maze", "method", "target_goal", "lam", "demos", "seed", "episodes", "preset",
-                 "align_epochs", "adapt_epochs", "max_steps_per_epoch", "lr", "batch_size", "width",
-                 "expert_noise", "disc_grad_penalty", "min_steps_per_epoch")
+#: MazeTransferConfig fields that change a run's result beside its resolved training config
+#: (``config.json["align"]``, compared whole): a complete run directory made with other values is
+#: not silently reused for this table (see ``check_reused``).
+RESULT_FIELDS = ("setting", "maze", "method", "target_goal", "demos", "seed", "episodes", "expert_noise")
+#: Resolved-config fields that do not change a result (``auto`` may resolve to either device).
+IGNORED_ALIGN_FIELDS = ("device",)
 
 
 def run_config(args, r: dict):
@@ -138,13 +139,26 @@ def check_reused(args, r: dict, metrics: dict) -> None:
 
     from maze.transfer import MazeTransferConfig
 
-    want = asdict(run_config(args, r).validate())
+    cfg = run_config(args, r).validate()
+    want = asdict(cfg)
     # a field a run predates had its default value then
     have = {**asdict(MazeTransferConfig()), **metrics.get("config", {})}
     diff = [f"{k}: run {have.get(k)!r}, table {want[k]!r}" for k in RESULT_FIELDS if have.get(k) != want[k]]
+    # the training options as resolved (an explicit --lr 1e-4 equals the preset's 1e-4)
+    want_align = cfg.align_config()
+    saved = r["dir"] / "config.json"
+    have_align = {**type(want_align)().to_dict(),
+                  **(json.loads(saved.read_text()).get("align", {}) if saved.exists() else {})}
+    diff += [f"{k}: run {have_align.get(k)!r}, table {v!r}" for k, v in want_align.to_dict().items()
+             if k not in IGNORED_ALIGN_FIELDS and _plain(have_align.get(k)) != _plain(v)]
     if diff:
         raise SystemExit(f"error: {r['dir']} is a complete run with other options ({'; '.join(diff)}); "
                          f"use another --runs-dir or delete it")
+
+
+def _plain(value):
+    """JSON's view of a value: tuples and lists compare equal after a round trip."""
+    return json.loads(json.dumps(value))
 
 
 def load(r: dict) -> dict | None:

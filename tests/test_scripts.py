@@ -110,16 +110,31 @@ def test_bc_reference_maze_mode_trains_on_several_goals(tmp_path):
 
 def test_maze_table_refuses_to_reuse_a_run_made_with_other_options(tmp_path):
     import json
-    from dataclasses import asdict
+    from dataclasses import asdict, replace
 
     table = _load("maze_table")
     args = table.parse_args(["--settings", "O", "--mazes", "umaze", "--methods", "ours",
                              "--runs-dir", str(tmp_path)])
     (run,) = table.plan(args)
-    config = asdict(table.run_config(args, run).validate())
-    table.check_reused(args, run, {"config": config})  # the same options: reused
-    with pytest.raises(SystemExit, match=r"lr: run 0.0003, table None.*another --runs-dir"):
-        table.check_reused(args, run, {"config": {**config, "lr": 3e-4}})
+    cfg = table.run_config(args, run).validate()
+    run["dir"].mkdir()
+
+    def made_with(c):  # what a run directory records of its options
+        (run["dir"] / "config.json").write_text(json.dumps({"align": c.align_config().to_dict()}))
+        return {"config": asdict(c)}
+
+    table.check_reused(args, run, made_with(cfg))  # the same options: reused
+    table.check_reused(args, run, made_with(replace(cfg, lr=1e-4)))  # explicit = the preset's lr
+    with pytest.raises(SystemExit, match=r"lr: run 0.0003, table 0.0001.*another --runs-dir"):
+        table.check_reused(args, run, made_with(replace(cfg, lr=3e-4)))
+    with pytest.raises(SystemExit, match=r"min_steps_per_epoch: run 500, table None"):
+        table.check_reused(args, run, made_with(replace(cfg, min_steps_per_epoch=500)))
+    with pytest.raises(SystemExit, match=r"demos: run 3, table 167"):
+        table.check_reused(args, run, made_with(replace(cfg, demos=3)))
+    older = {k: v for k, v in cfg.align_config().to_dict().items()  # a run older than two fields
+             if k not in ("min_steps_per_epoch", "disc_grad_penalty")}
+    (run["dir"] / "config.json").write_text(json.dumps({"align": older}))
+    table.check_reused(args, run, {"config": asdict(cfg)})
 
 
 def test_maze_table_reports_the_offline_action_errors(tmp_path, capsys):
