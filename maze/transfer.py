@@ -51,14 +51,14 @@ import numpy as np
 from maze.collect import collect, default_demo_path, demos_per_goal, env_args, MazeCollectConfig, SCALES
 from maze.experts import default_walker
 from maze.envs import DEFAULT_TARGET_GOALS, MazeDomainEnv, cell_of, free_cells, num_tasks, parse_goal
-from maze.settings import get_maze, get_setting
+from maze.settings import available_settings, get_maze, get_setting
 from xrobot import __version__
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.report import RunDir, epoch_progress, format_rows
 
 __all__ = ["METHODS", "MazeTransferConfig", "run_maze_transfer", "evaluate_policy_on",
-           "evaluate_maze_run", "alignment_score", "action_transfer", "diagnose_maze_run", "latent_picture", "summary_rows",
-           "summary_text", "eval_seed"]
+           "evaluate_maze_run", "alignment_score", "action_transfer", "diagnose_maze_run",
+           "latent_picture", "summary_rows", "summary_text", "eval_seed"]
 
 METHODS = ("ours", "ours-s", "gama")
 SOURCE, TARGET = 0, 1  # domain ids
@@ -421,7 +421,9 @@ def diagnose_maze_run(run_dir: str | os.PathLike, write: bool = True) -> dict:
                           f"valid methods: {', '.join(m for m in METHODS if m != 'gama')}")
     s = get_setting(meta["setting"])
     if not s.correspondence:
-        s.corresponding_target_obs(np.zeros((0, 0)))  # raises, naming the settings that have one
+        known = [k for k in available_settings() if get_setting(k).correspondence]
+        raise XRobotError(f"setting {s.key} ({s.title}) has no known state correspondence to diagnose; "
+                          f"valid settings: {', '.join(known)}")
     tc = meta["transfer_config"]
     path = default_demo_path(meta["maze"], s.source, tc["data_dir"])
     if not path.exists():
