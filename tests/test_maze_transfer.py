@@ -89,16 +89,16 @@ def test_align_from_reproduces_the_run_and_refuses_another_goal(tiny_run, tmp_pa
 
     from xrobot.report import RunDir
 
-    cfg, _ = tiny_run
+    cfg, first_metrics = tiny_run
     again = dataclasses.replace(cfg, out=str(tmp_path / "again"), align_from=cfg.out, episodes=1,
                                 source_episodes=0, video=0, compare_no_adv=False, picture=False)
     m = run_maze_transfer(again)
     first = torch.load(RunDir(cfg.out).checkpoint, weights_only=True)["model_state"]
     second = torch.load(RunDir(again.out).checkpoint, weights_only=True)["model_state"]
+    assert first.keys() == second.keys()
     assert all(torch.equal(first[k], second[k]) for k in first)  # adaptation from the same start
     assert m["phases"]["align"]["reused_from"] == cfg.out and m["phases"]["align"]["seconds"] == 0.0
-    assert m["action_transfer"] == pytest.approx(json.loads((tmp_path / "again" / "metrics.json").read_text())
-                                                 ["action_transfer"])
+    assert m["action_transfer"] == first_metrics["action_transfer"]  # the same policy on the same demos
     with pytest.raises(XRobotError, match=r"aligned with proxy_goals \[0, 1, 2, 3, 5, 6\], this run has"):
         dataclasses.replace(again, target_goal=3).validate()
     with pytest.raises(XRobotError, match=r"aligned with method 'ours-s', this run has 'ours'"):
