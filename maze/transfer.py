@@ -176,16 +176,9 @@ class MazeTransferConfig:
                 "proxy_goals": self.proxy_goals, "demos": self.demos, "expert_noise": self.expert_noise}
 
     def _check_alignment(self) -> None:
-        from xrobot.align import read_alignment_meta
+        from xrobot.align import check_alignment
 
-        if self.method == "gama":
-            raise XRobotError("--align-from reuses the method's alignment; GAMA's maps are trained with "
-                              "its source policy and cannot be reused (valid methods: ours, ours-s)")
-        path, have = read_alignment_meta(self.align_from)
-        for key, want in self._alignment_key().items():
-            if have.get(key) != want:
-                raise XRobotError(f"--align-from {str(path)!r} aligned with {key} {have.get(key)!r}, this "
-                                  f"run has {want!r}: they must match")
+        check_alignment(self.align_from, self.method, self._alignment_key())
 
     def align_config(self, lam: float | None = None):
         """The run's model/training config: xrobot.align's, or GAMA's for ``gama``."""

@@ -144,16 +144,10 @@ class TransferConfig:
 
     def _adopt_alignment_tasks(self) -> None:
         """With ``align_from``: its proxy tasks are this run's; refuse a target task among them."""
-        if self.method == "gama":
-            raise XRobotError("--align-from reuses the method's alignment; GAMA's maps are trained with "
-                              "its source policy and cannot be reused (valid methods: ours, ours-s)")
-        from xrobot.align import read_alignment_meta
+        from xrobot.align import check_alignment
 
-        path, meta = read_alignment_meta(self.align_from)
-        for key in ("src", "tgt", "controller", "method"):
-            if meta.get(key) != getattr(self, key):
-                raise XRobotError(f"--align-from {str(path)!r} aligned with {key} {meta.get(key)!r}, this run "
-                                  f"has {getattr(self, key)!r}: they must match")
+        path, meta = check_alignment(self.align_from, self.method,
+                                     {k: getattr(self, k) for k in ("src", "tgt", "controller", "method")})
         tasks = meta["proxy_tasks"]
         if self.proxy_tasks_used is not None and list(self.proxy_tasks_used) != tasks:
             raise XRobotError(f"--proxy-tasks {self.proxy_tasks_used}: the alignment of {str(path)!r} used "

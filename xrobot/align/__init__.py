@@ -13,8 +13,8 @@ Knows arrays, domain ids and task ids only -- never robosuite or ``maze``. Typic
 
 from xrobot.align.bench import matmul_gflops, measure_throughput, training_flops_per_sample
 from xrobot.align.checkpoint import (ALIGNED_FILE, FORMAT_VERSION, LoadedPolicy, load_checkpoint,
-                                     read_alignment_meta, reused_alignment_record, save_alignment,
-                                     save_checkpoint)
+                                     check_alignment, read_alignment_meta, reused_alignment_record,
+                                     save_alignment, save_checkpoint)
 from xrobot.align.config import AlignConfig
 from xrobot.align.data import DomainData, Normalizer, fit_normalizers
 from xrobot.align.models import LatentPolicyModel
@@ -36,6 +36,7 @@ __all__ = [
     "ALIGNED_FILE",
     "save_alignment",
     "read_alignment_meta",
+    "check_alignment",
     "reused_alignment_record",
     "resolve_device",
     "seed_everything",

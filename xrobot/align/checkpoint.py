@@ -21,7 +21,7 @@ from xrobot.align.runtime import resolve_device
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["FORMAT_VERSION", "save_checkpoint", "load_checkpoint", "LoadedPolicy", "ALIGNED_FILE",
-           "save_alignment", "read_alignment_meta", "reused_alignment_record"]
+           "save_alignment", "read_alignment_meta", "check_alignment", "reused_alignment_record"]
 
 #: A run directory's model as alignment left it (before adaptation): ``--align-from`` reuses it.
 ALIGNED_FILE = "aligned.pt"
@@ -191,6 +191,21 @@ def read_alignment_meta(align_from: str | Path) -> tuple[Path, dict[str, Any]]:
     if not meta:
         raise XRobotError(f"--align-from {str(path)!r} is not an alignment checkpoint ({ALIGNED_FILE})")
     return path, meta
+
+
+def check_alignment(align_from: str | Path, method: str,
+                    expected: dict[str, Any]) -> tuple[Path, dict[str, Any]]:
+    """:func:`read_alignment_meta`, refused for GAMA (nothing of its to reuse) or when any of
+    ``expected``'s fields differs from what the alignment was made with (the field is named)."""
+    if method == "gama":
+        raise XRobotError("--align-from reuses the method's alignment; GAMA's maps are trained with "
+                          "its source policy and cannot be reused (valid methods: ours, ours-s)")
+    path, have = read_alignment_meta(align_from)
+    for key, want in expected.items():
+        if have.get(key) != want:
+            raise XRobotError(f"--align-from {str(path)!r} aligned with {key} {have.get(key)!r}, this run "
+                              f"has {want!r}: they must match")
+    return path, have
 
 
 def reused_alignment_record(aligned: LoadedPolicy, align_from: str | Path) -> dict[str, Any]:
