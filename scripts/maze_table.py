@@ -138,27 +138,21 @@ def check_reused(args, r: dict, metrics: dict) -> None:
     from dataclasses import asdict
 
     from maze.transfer import MazeTransferConfig
+    from xrobot.report import config_differences
 
     cfg = run_config(args, r).validate()
     want = asdict(cfg)
-    # a field a run predates had its default value then
-    have = {**asdict(MazeTransferConfig()), **metrics.get("config", {})}
-    diff = [f"{k}: run {have.get(k)!r}, table {want[k]!r}" for k in RESULT_FIELDS if have.get(k) != want[k]]
+    diff = config_differences({k: want[k] for k in RESULT_FIELDS}, metrics.get("config", {}),
+                              defaults=asdict(MazeTransferConfig()))
     # the training options as resolved (an explicit --lr 1e-4 equals the preset's 1e-4)
     want_align = cfg.align_config()
     saved = r["dir"] / "config.json"
-    have_align = {**type(want_align)().to_dict(),
-                  **(json.loads(saved.read_text()).get("align", {}) if saved.exists() else {})}
-    diff += [f"{k}: run {have_align.get(k)!r}, table {v!r}" for k, v in want_align.to_dict().items()
-             if k not in IGNORED_ALIGN_FIELDS and _plain(have_align.get(k)) != _plain(v)]
+    diff += config_differences(want_align.to_dict(),
+                               json.loads(saved.read_text()).get("align", {}) if saved.exists() else {},
+                               defaults=type(want_align)().to_dict(), ignore=IGNORED_ALIGN_FIELDS)
     if diff:
         raise SystemExit(f"error: {r['dir']} is a complete run with other options ({'; '.join(diff)}); "
                          f"use another --runs-dir or delete it")
-
-
-def _plain(value):
-    """JSON's view of a value: tuples and lists compare equal after a round trip."""
-    return json.loads(json.dumps(value))
 
 
 def load(r: dict) -> dict | None:

@@ -1,6 +1,7 @@
 #!/usr/bin/env python
 """Reproduce the paper's Sawyer -> UR5e table (Table 7): a grid of variants x seeds x target tasks,
-run in parallel processes, resumable (cells whose run directory is complete are not rerun), written
+run in parallel processes, resumable (a cell whose run directory is complete is not rerun; one
+made with other options, e.g. another --demos, stops the table with the differing fields), written
 as a markdown and a CSV table with mean +- std over seeds x tasks.
 
 A variant is ``method[:key=value,...]`` with TransferConfig fields as keys, e.g.
@@ -82,12 +83,57 @@ def cell_dir(variant: str, seed: int, task: int, args: dict) -> Path:
     return Path(args["out"]) / variant_dir(variant) / f"task{task}_seed{seed}"
 
 
+#: TransferConfig fields that change a cell's result beside its resolved training config
+#: (``config.json["align"]``, compared whole): a complete cell made with other values (e.g. another
+#: --demos into the same --out) is refused, not silently tabulated (see ``check_reused``).
+RESULT_FIELDS = ("src", "tgt", "target_task", "method", "lam", "demos", "controller", "seed", "episodes",
+                 "source_episodes", "proxy_tasks_used", "align_from")
+#: Resolved-config fields that do not change a result (``auto`` may resolve to either device).
+IGNORED_ALIGN_FIELDS = ("device",)
+
+
+def cell_config(variant: str, seed: int, task: int, args: dict):
+    """The TransferConfig of one cell: the table's options, then the variant's fields (which win,
+    e.g. ``demos=100``)."""
+    from xrobot.transfer import TransferConfig
+
+    base = dict(src=args["src"], tgt=args["tgt"], target_task=task, seed=seed,
+                out=str(cell_dir(variant, seed, task, args)), demos=args["demos"], episodes=args["episodes"],
+                video=args["video"], source_episodes=args["source_episodes"], device=args["device"],
+                data_dir=args["data_dir"], progress=False, align_epochs=args["align_epochs"],
+                adapt_epochs=args["adapt_epochs"], max_steps_per_epoch=args["max_steps"])
+    return TransferConfig(**{**base, **parse_variant(variant)})
+
+
+def check_reused(cfg, run_dir: Path) -> None:
+    """Exit naming the differing fields if the complete cell in ``run_dir`` was made with other
+    options than ``cfg``: resuming or tabulating must not mix scales in one table."""
+    from dataclasses import asdict
+
+    from xrobot.report import config_differences
+    from xrobot.transfer import TransferConfig
+
+    cfg.validate()
+    saved = run_dir / "config.json"
+    have = json.loads(saved.read_text()) if saved.exists() else {}
+    want = asdict(cfg)
+    diff = config_differences({k: want[k] for k in RESULT_FIELDS}, have.get("transfer", {}),
+                              defaults=asdict(TransferConfig()))
+    want_align = cfg.align_config()  # as resolved: an explicit lr equal to the preset's is the same run
+    diff += config_differences(want_align.to_dict(), have.get("align", {}),
+                               defaults=type(want_align)().to_dict(), ignore=IGNORED_ALIGN_FIELDS)
+    if diff:
+        raise SystemExit(f"error: {run_dir} is a complete cell made with other options ({'; '.join(diff)}); "
+                         f"pass the options it was made with, use another --out, or delete it")
+
+
 def finished_cell(variant: str, seed: int, task: int, args: dict) -> dict | None:
-    """The metrics of a complete cell, or None."""
+    """The metrics of a complete cell made with this table's options, None if it is not complete."""
     from xrobot.report import RunDir
 
     run = RunDir(cell_dir(variant, seed, task, args))
     if run.read_status().get("state") == "complete" and run.metrics.exists():
+        check_reused(cell_config(variant, seed, task, args), run.path)
         return json.loads(run.metrics.read_text())
     return None
 
@@ -96,20 +142,12 @@ def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
     import torch
 
     torch.set_num_threads(args["threads"])
-    from xrobot.transfer import TransferConfig, run_transfer
+    from xrobot.transfer import run_transfer
 
-    out = cell_dir(variant, seed, task, args)
     done = finished_cell(variant, seed, task, args)
     if done is not None:
         return done
-    kw = parse_variant(variant)
-    base = dict(src=args["src"], tgt=args["tgt"], target_task=task, seed=seed, out=str(out),
-                demos=args["demos"], episodes=args["episodes"], video=args["video"],
-                source_episodes=args["source_episodes"], device=args["device"], data_dir=args["data_dir"], progress=False,
-                align_epochs=args["align_epochs"], adapt_epochs=args["adapt_epochs"],
-                max_steps_per_epoch=args["max_steps"])
-    cfg = TransferConfig(**{**base, **kw})  # a variant's fields (e.g. demos=100) win
-    return run_transfer(cfg)
+    return run_transfer(cell_config(variant, seed, task, args))
 
 
 def main() -> None:
@@ -149,25 +187,28 @@ def main() -> None:
     args["max_steps"] = a.max_steps
     cells = [(v, s, k) for v in a.variants for s in seeds for k in tasks]
     t0 = time.time()
+    # finished cells first, in this process: one made with other options stops the table here,
+    # before any cell runs
     results: dict[tuple, dict] = {}
-    if a.report_only:
-        for v, s, k in cells:
-            done = finished_cell(v, s, k, args)
-            if done is not None:
-                results[(v, s, k)] = done
-        cells = list(results)
-    else:
+    for v, s, k in cells:
+        done = finished_cell(v, s, k, args)
+        if done is not None:
+            results[(v, s, k)] = done
+    todo = [] if a.report_only else [c for c in cells if c not in results]
+    if results and todo:
+        print(f"{len(results)} of {len(cells)} cells already complete; running {len(todo)}", flush=True)
+    if todo:
         with cf.ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = {pool.submit(run_cell, v, s, k, args): (v, s, k) for v, s, k in cells}
+            futs = {pool.submit(run_cell, v, s, k, args): (v, s, k) for v, s, k in todo}
             for i, fut in enumerate(cf.as_completed(futs), 1):
                 cell = futs[fut]
                 try:
                     results[cell] = fut.result()
                     sr = results[cell]["success_rate"]
-                    print(f"[{i}/{len(cells)}] {cell[0]} seed {cell[1]} task {cell[2]}: {sr:.2f} "
+                    print(f"[{i}/{len(todo)}] {cell[0]} seed {cell[1]} task {cell[2]}: {sr:.2f} "
                           f"({time.time() - t0:.0f} s)", flush=True)
                 except Exception as e:  # one failed cell must not lose the others
-                    print(f"[{i}/{len(cells)}] {cell} FAILED: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
+                    print(f"[{i}/{len(todo)}] {cell} FAILED: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
     wall = time.time() - t0
 
     out = Path(a.out)

@@ -76,6 +76,7 @@ def test_report_only_tabulates_finished_cells_and_runs_nothing(tmp_path, monkeyp
     done = table.cell_dir("ours-s:lam=0", 0, 4, args)
     done.mkdir(parents=True)
     (done / "status.json").write_text(json.dumps({"state": "complete"}))
+    _write_cell_config(done, TransferConfig(method="ours-s", lam=0, seed=0, target_task=4, source_episodes=20))
     (done / "metrics.json").write_text(json.dumps({
         "success_rate": 0.5, "source_success_rate": 1.0, "evaluation": {"num_unstable": 0},
         "phases": {"align": {"seconds": 10.0}, "adapt": {"seconds": 1.0}}}))
@@ -89,6 +90,62 @@ def test_report_only_tabulates_finished_cells_and_runs_nothing(tmp_path, monkeyp
     text = (tmp_path / "table.md").read_text()
     assert "| ours-s:lam=0 | 0.50 +- 0.00 | 1 | 0/4: 0.50 | 0 | 1.00 +- 0.00 | 10 |" in text
     assert "tabulated from finished cells" in text
+
+
+def _write_cell_config(run_dir: Path, cfg: TransferConfig) -> None:
+    """The config.json a cell's run directory records (as xrobot.transfer writes it)."""
+    import json
+    from dataclasses import asdict
+
+    cfg.validate()
+    (run_dir / "config.json").write_text(json.dumps({"transfer": asdict(cfg), "align": cfg.align_config().to_dict()}))
+
+
+def test_transfer_table_refuses_a_finished_cell_made_with_other_options(tmp_path, monkeypatch):
+    import json
+    import sys
+    from dataclasses import replace
+
+    table = _load("transfer_table")
+    argv = ["transfer_table.py", "--variants", "ours-s:lam=0.5,disc_grad_penalty=1", "--seeds", "1",
+            "--target-tasks", "8", "--demos", "150", "--align-epochs", "25", "--episodes", "30",
+            "--out", str(tmp_path)]
+    args = {"out": str(tmp_path)}
+    cell = table.cell_dir("ours-s:lam=0.5,disc_grad_penalty=1", 1, 8, args)
+    cell.mkdir(parents=True)
+    (cell / "status.json").write_text(json.dumps({"state": "complete"}))
+    (cell / "metrics.json").write_text(json.dumps({
+        "success_rate": 0.25, "evaluation": {"num_unstable": 0},
+        "phases": {"align": {"seconds": 10.0}, "adapt": {"seconds": 1.0}}}))
+    made = TransferConfig(method="ours-s", lam=0.5, disc_grad_penalty=1, seed=1, target_task=8, demos=150,
+                          align_epochs=25, episodes=30, source_episodes=20, device="cpu")
+    monkeypatch.setattr(table, "run_cell", lambda *a: (_ for _ in ()).throw(AssertionError("ran a cell")))
+
+    _write_cell_config(cell, made)  # the same options (the device aside): reused, nothing runs
+    monkeypatch.setattr(sys, "argv", argv)
+    table.main()
+    assert "| 0.25 +- 0.00 | 1 | 1/8: 0.25 |" in (tmp_path / "table.md").read_text()
+
+    # the same --out with another --demos (or a field that only reaches the resolved training
+    # config) stops the table, naming the field, before any cell runs
+    for other, field in ((replace(made, demos=300), "demos: run 300, wanted 150"),
+                         (replace(made, adapt_epochs=5), "adapt_epochs: run 5, wanted 20"),
+                         (replace(made, disc_grad_penalty=0.0), "disc_grad_penalty: run 0.0, wanted 1")):
+        _write_cell_config(cell, other)
+        for mode in ([], ["--report-only"]):
+            monkeypatch.setattr(sys, "argv", argv + mode)
+            with pytest.raises(SystemExit, match=field + r".*another --out"):
+                table.main()
+
+
+def test_config_differences_fill_missing_fields_with_defaults_and_compare_as_json():
+    from xrobot.report import config_differences
+
+    want = {"lr": 1e-4, "widths": (256, 256), "device": "cpu", "new_field": None}
+    assert config_differences(want, {"lr": 1e-4, "widths": [256, 256], "device": "cuda"},
+                              defaults={"new_field": None}, ignore=("device",)) == []
+    assert config_differences(want, {"lr": 3e-4, "widths": [256], "device": "cpu", "new_field": 2}) == [
+        "lr: run 0.0003, wanted 0.0001", "widths: run [256], wanted (256, 256)", "new_field: run 2, wanted None"]
 
 
 def test_bc_reference_maze_mode_trains_on_several_goals(tmp_path):
@@ -125,11 +182,11 @@ def test_maze_table_refuses_to_reuse_a_run_made_with_other_options(tmp_path):
 
     table.check_reused(args, run, made_with(cfg))  # the same options: reused
     table.check_reused(args, run, made_with(replace(cfg, lr=1e-4)))  # explicit = the preset's lr
-    with pytest.raises(SystemExit, match=r"lr: run 0.0003, table 0.0001.*another --runs-dir"):
+    with pytest.raises(SystemExit, match=r"lr: run 0.0003, wanted 0.0001.*another --runs-dir"):
         table.check_reused(args, run, made_with(replace(cfg, lr=3e-4)))
-    with pytest.raises(SystemExit, match=r"min_steps_per_epoch: run 500, table None"):
+    with pytest.raises(SystemExit, match=r"min_steps_per_epoch: run 500, wanted None"):
         table.check_reused(args, run, made_with(replace(cfg, min_steps_per_epoch=500)))
-    with pytest.raises(SystemExit, match=r"demos: run 3, table 167"):
+    with pytest.raises(SystemExit, match=r"demos: run 3, wanted 167"):
         table.check_reused(args, run, made_with(replace(cfg, demos=3)))
     older = {k: v for k, v in cfg.align_config().to_dict().items()  # a run older than two fields
              if k not in ("min_steps_per_epoch", "disc_grad_penalty")}

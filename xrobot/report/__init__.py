@@ -2,6 +2,6 @@
 
 from xrobot.report.console import epoch_progress, format_rows
 from xrobot.report.html import svg_line_chart, write_report
-from xrobot.report.rundir import RunDir
+from xrobot.report.rundir import RunDir, config_differences
 
-__all__ = ["RunDir", "epoch_progress", "format_rows", "svg_line_chart", "write_report"]
+__all__ = ["RunDir", "config_differences", "epoch_progress", "format_rows", "svg_line_chart", "write_report"]
