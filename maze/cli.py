@@ -217,7 +217,7 @@ def _cmd_expert(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (``python -m maze.cli ...``) until ``xrobot maze`` is hooked in."""
+    """Stand-alone entry (``python -m maze.cli maze ...``), the same commands as ``xrobot maze``."""
     import os
     import sys
 

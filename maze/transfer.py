@@ -8,6 +8,8 @@ The run directory has the robot case's shape (:class:`xrobot.transfer.RunDir`)::
     checkpoint.pt    self-contained (xrobot.align.save_checkpoint): weights, configs, normalisers,
                      and meta (setting, maze, domains, target goal, layouts, env_args)
     aligned.pt       the model as alignment left it (ours / ours-s), for ``--align-from``
+    align_state.pt   while aligning: the training state after the last epoch (removed once aligned.pt
+                     is written); rerunning an interrupted run continues from it, or from aligned.pt
     metrics.json     success rates with their episodes, losses per epoch, discriminator accuracy,
                      wall time per phase, throughput, alignment score, latent-space picture info
     videos/          one mp4 per recorded evaluation episode (target domain)
@@ -582,14 +584,28 @@ def run_maze_transfer(cfg: MazeTransferConfig) -> dict:
         torch.set_num_threads(threads)
 
 
+def _resume_point(cfg: MazeTransferConfig, acfg, run: RunDir):
+    """What an unfinished run in ``cfg.out`` left to continue from: its finished alignment
+    (returned), or an interrupted one (``align_state.pt``, continued by ``align``); either refused,
+    naming the fields, if made with other options. None for a new or finished run (as in
+    ``xrobot.transfer``)."""
+    from xrobot.align import resumable_alignment
+
+    if cfg.method == "gama" or cfg.align_from or run.read_status().get("state") in (None, "complete"):
+        return None
+    return resumable_alignment(run.path, acfg, cfg._alignment_key())
+
+
 def _run(cfg: MazeTransferConfig) -> dict:
-    from xrobot.align import (LatentPolicyModel, LoadedPolicy, adapt, align, fit_normalizers, load_checkpoint,
-                              read_alignment_meta, reused_alignment_record, save_alignment, save_checkpoint)
+    from xrobot.align import (ALIGN_STATE_FILE, LatentPolicyModel, LoadedPolicy, adapt, align, fit_normalizers,
+                              load_checkpoint, read_alignment_meta, resumed_alignment_record,
+                              reused_alignment_record, save_alignment, save_checkpoint)
     from xrobot.align.runtime import resolve_device, seed_everything
 
     s = get_setting(cfg.setting)
     acfg = cfg.align_config()
     run = RunDir(cfg.out).create()
+    resumed = _resume_point(cfg, acfg, run)  # checked before anything in the directory is overwritten
     run.config.write_text(json.dumps({"maze_transfer": asdict(cfg), "align": acfg.to_dict(),
                                       "setting": s.to_dict(), "xrobot_version": __version__}, indent=2))
     run.set_status("running", phases=[])
@@ -615,9 +631,11 @@ def _run(cfg: MazeTransferConfig) -> dict:
         if cfg.progress:
             print(f"training on {device}", file=sys.stderr)
         n_tasks = num_tasks(cfg.maze)
-        aligned = load_checkpoint(read_alignment_meta(cfg.align_from)[0]) if cfg.align_from else None
+        aligned = load_checkpoint(read_alignment_meta(cfg.align_from)[0]) if cfg.align_from else resumed
         if aligned is not None:
             acfg.check_architecture(aligned.config)
+        if resumed is not None and cfg.progress:
+            print(f"resuming {run.path}: its alignment is finished ({run.aligned.name})", file=sys.stderr)
         normalizers = aligned.normalizers if aligned else fit_normalizers([src_proxy, tgt_proxy])
         data = [normalizers[SOURCE].apply(src_proxy), normalizers[TARGET].apply(tgt_proxy)]
         src_target_n = normalizers[SOURCE].apply(src_target)
@@ -625,16 +643,19 @@ def _run(cfg: MazeTransferConfig) -> dict:
             model, save, loaded_cls = _train_gama(cfg, acfg, data, src_target_n, n_tasks, done)
         elif aligned is not None:
             model = aligned.model.to(device)
-            metrics["phases"]["align"] = reused_alignment_record(aligned, cfg.align_from)
+            metrics["phases"]["align"] = (reused_alignment_record(aligned, cfg.align_from) if cfg.align_from
+                                          else resumed_alignment_record(aligned))
             phases.append("align")
         else:
             model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
                                       [src_proxy.action_dim, tgt_proxy.action_dim], n_tasks, acfg)
             t = time.time()
-            hist = align(model, data, acfg, progress=epoch_progress("align", cfg.progress))
+            state = run.path / ALIGN_STATE_FILE  # per-epoch state: an interrupted run resumes from it
+            hist = align(model, data, acfg, progress=epoch_progress("align", cfg.progress), state_file=state)
             done("align", t, history=hist)
             save_alignment(run.aligned, model, acfg, normalizers, cfg._alignment_key(),
                            metrics["phases"]["align"], xrobot_version=__version__)
+            state.unlink(missing_ok=True)  # aligned.pt holds everything the rest of the run needs
         if cfg.method != "gama":
             t = time.time()
             hist = adapt(model, src_target_n, acfg, progress=epoch_progress("adapt", cfg.progress))

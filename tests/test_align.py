@@ -543,3 +543,68 @@ def test_disc_grad_penalty_trains_deterministically_and_changes_the_discriminato
     assert h0["disc_loss"] != h1["disc_loss"]
     with pytest.raises(XRobotError, match="disc_grad_penalty must be a number >= 0, got -1"):
         AlignConfig(disc_grad_penalty=-1).validate()
+
+
+# -- resuming an interrupted alignment ----------------------------------------------------------------
+
+class _Interrupt(Exception):
+    pass
+
+
+def _stop_after(epoch: int):
+    def progress(row):
+        if row["epoch"] == epoch:
+            raise _Interrupt  # as Ctrl-C would, after the epoch's state is written
+    return progress
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(disc_grad_penalty=1.0, method="ours-s"),
+                                dict(align_loss="mmd", min_steps_per_epoch=9)])
+def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
+    from xrobot.align.state import ALIGN_STATE_FILE
+
+    strip = lambda h: {k: v for k, v in h.items() if k not in ("wall_s", "samples_per_s")}
+    domains = tiny_problem(n=(200, 50))  # unequal domains: the small one's sampler wraps mid-epoch
+    cfg = tiny_cfg(align_epochs=4, **kw)
+    straight, h_straight = trained_tiny(cfg, domains)
+
+    state = tmp_path / ALIGN_STATE_FILE
+    seed_everything(cfg.seed)
+    first = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    with pytest.raises(_Interrupt):
+        align(first, domains, cfg, progress=_stop_after(2), state_file=state)
+    assert state.exists()
+    # a fresh process would build a fresh model: its weights are overwritten by the state's
+    seed_everything(cfg.seed + 99)
+    resumed = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    seen = []
+    h_resumed = align(resumed, domains, cfg, progress=lambda r: seen.append(r["epoch"]), state_file=state)
+    assert seen == [3, 4]  # epochs 1-2 are not trained again
+    w1, w2 = weights(straight), weights(resumed)
+    assert all(torch.equal(w1[k], w2[k]) for k in w1)
+    assert strip(h_straight) == strip(h_resumed)
+    # a finished alignment's state resumes to the same model without training
+    again = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    align(again, domains, cfg, progress=lambda r: seen.append(r["epoch"]), state_file=state)
+    assert seen == [3, 4] and all(torch.equal(w1[k], v) for k, v in weights(again).items())
+
+
+def test_resuming_with_other_options_or_data_is_refused(tmp_path):
+    state = tmp_path / "align_state.pt"
+    domains = tiny_problem()
+    cfg = tiny_cfg(align_epochs=3)
+    seed_everything(0)
+    with pytest.raises(_Interrupt):
+        align(LatentPolicyModel([4, 5], [2, 3], 4, cfg), domains, cfg, progress=_stop_after(1),
+              state_file=state)
+    model = LatentPolicyModel([4, 5], [2, 3], 4, tiny_cfg(align_epochs=3, lr=3e-4))
+    with pytest.raises(XRobotError, match=r"other options \(lr: saved 0.001, now 0.0003\)"):
+        align(model, domains, tiny_cfg(align_epochs=3, lr=3e-4), state_file=state)
+    with pytest.raises(XRobotError, match="on other data"):
+        align(LatentPolicyModel([4, 5], [2, 3], 4, cfg), tiny_problem(seed=1), cfg, state_file=state)
+    # the device is where the arithmetic runs, not what it computes: not a difference
+    align(LatentPolicyModel([4, 5], [2, 3], 4, cfg), domains, tiny_cfg(align_epochs=3, device="auto"),
+          state_file=state)
+    state.write_bytes(b"not a torch file")
+    with pytest.raises(XRobotError, match="not a readable alignment state.*delete it"):
+        align(LatentPolicyModel([4, 5], [2, 3], 4, cfg), domains, cfg, state_file=state)

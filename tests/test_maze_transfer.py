@@ -220,3 +220,49 @@ def test_tsne_separates_clusters():
     svg = svg_scatter([{"title": "t", "groups": [("a", "#f00", y[:30]), ("b", "#00f", y[30:])],
                         "pairs": [(0, 30)]}])
     assert svg.count("<circle") == 60 and svg.count("<line") == 1
+
+
+@pytest.mark.parametrize("phase, epoch", [("align", 2), ("adapt", 1)])
+def test_an_interrupted_run_resumes_to_the_uninterrupted_checkpoint(tiny_run, tmp_path, monkeypatch, phase, epoch):
+    """Ctrl-C in alignment (resumed from align_state.pt) or after it (from aligned.pt): rerunning
+    the same command finishes the run with the checkpoint an uninterrupted run makes."""
+    import dataclasses
+
+    import torch
+
+    import maze.transfer as mt
+    from xrobot.align import ALIGN_STATE_FILE
+    from xrobot.report import RunDir
+
+    cfg, _ = tiny_run
+    straight = dataclasses.replace(cfg, out=str(tmp_path / "straight"), align_epochs=3, adapt_epochs=2,
+                                   episodes=1, source_episodes=0, video=0, compare_no_adv=False, picture=False)
+    run_maze_transfer(straight)
+    resumed = dataclasses.replace(straight, out=str(tmp_path / "resumed"))
+
+    def interrupting(desc, enabled=True):
+        def callback(row):
+            if desc == phase and row["epoch"] == epoch:
+                raise KeyboardInterrupt
+        return callback
+
+    monkeypatch.setattr(mt, "epoch_progress", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        run_maze_transfer(resumed)
+    run = RunDir(resumed.out)
+    assert run.read_status()["state"] == "interrupted"
+    assert (run.path / ALIGN_STATE_FILE).exists() == (phase == "align")
+    with pytest.raises(XRobotError, match=r"other options \(lr: .*now 0.003"):  # refused, nothing lost
+        run_maze_transfer(dataclasses.replace(resumed, lr=3e-3))
+    assert run.read_status()["state"] == "interrupted"
+
+    seen = []
+    monkeypatch.setattr(mt, "epoch_progress", lambda desc, enabled=True: lambda row: seen.append((desc, row["epoch"])))
+    m = run_maze_transfer(resumed)
+    assert [e for d, e in seen if d == "align"] == ([3] if phase == "align" else [])
+    assert m["phases"]["align"].get("resumed", False) == (phase == "adapt")
+    assert not (run.path / ALIGN_STATE_FILE).exists() and run.read_status()["state"] == "complete"
+    first = torch.load(RunDir(straight.out).checkpoint, weights_only=True)["model_state"]
+    second = torch.load(run.checkpoint, weights_only=True)["model_state"]
+    assert all(torch.equal(first[k], second[k]) for k in first)
+    assert len(m["phases"]["align"]["history"]["bc_loss"]) == 3

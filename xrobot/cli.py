@@ -185,7 +185,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"xrobot {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"xrobot {args.command}: interrupted", file=sys.stderr)
+        name = " ".join(filter(None, (args.command, getattr(args, "maze_command", None))))
+        # collection keeps every complete demo; a transfer run continues after its last alignment epoch
+        hint = "; rerun the same command to resume" if name.split()[-1] in ("collect", "transfer") else ""
+        print(f"xrobot {name}: interrupted{hint}", file=sys.stderr)
         return 130
 
 

@@ -6,6 +6,9 @@ A run directory holds everything about one run:
     status.json        "running" / "complete" / "interrupted" / "failed", with the phases done
     checkpoint.pt      self-contained: weights, configs, normalisation, env metadata
     aligned.pt         the model as alignment left it (before adaptation), for --align-from
+    align_state.pt     while aligning: the training state after the last epoch (removed once
+                       aligned.pt is written); rerunning an interrupted run continues from it, or
+                       from aligned.pt, bit-identically
     metrics.json       success rate with its episodes, losses per epoch, discriminator accuracy,
                        wall time per phase, training throughput
     videos/            one mp4 per evaluated rollout
@@ -256,6 +259,7 @@ def run_transfer(cfg: TransferConfig) -> dict:
     acfg = cfg.align_config()
     torch.set_num_threads(cfg.threads)
     run = RunDir(cfg.out).create()
+    resumed = _resume_point(cfg, acfg, run)  # checked before anything in the directory is overwritten
     run.config.write_text(json.dumps({"transfer": asdict(cfg), "align": acfg.to_dict(),
                                       "xrobot_version": __version__}, indent=2))
     run.set_status("running", phases=[])
@@ -274,7 +278,11 @@ def run_transfer(cfg: TransferConfig) -> dict:
         device = resolve_device(acfg.device)
         if cfg.progress:
             print(f"training on {device}", file=sys.stderr)
-        aligned = _load_alignment(cfg, acfg, layouts) if cfg.align_from else None
+        aligned = _load_alignment(cfg, acfg, layouts) if cfg.align_from else resumed
+        if resumed is not None:
+            _check_layouts(run.aligned, resumed.meta["alignment"], cfg, layouts)
+            if cfg.progress:
+                print(f"resuming {run.path}: its alignment is finished ({run.aligned.name})", file=sys.stderr)
         normalizers = aligned.normalizers if aligned else fit_normalizers([src_proxy, tgt_proxy])
         data = [normalizers[0].apply(src_proxy), normalizers[1].apply(tgt_proxy),
                 normalizers[0].apply(src_target)]
@@ -321,11 +329,34 @@ def run_transfer(cfg: TransferConfig) -> dict:
         raise
 
 
+def _alignment_key(cfg: TransferConfig) -> dict:
+    """What an alignment depends on beside its training options and the state layouts."""
+    return {"src": cfg.src, "tgt": cfg.tgt, "controller": cfg.controller, "method": cfg.method,
+            "proxy_tasks": cfg.proxy_tasks, "demos": cfg.demos, "seed": cfg.seed}
+
+
 def _alignment_meta(cfg: TransferConfig, layouts) -> dict:
     """What an alignment depends on, stored in ``aligned.pt`` and checked by ``--align-from``."""
-    return {"src": cfg.src, "tgt": cfg.tgt, "controller": cfg.controller, "method": cfg.method,
-            "proxy_tasks": cfg.proxy_tasks, "demos": cfg.demos, "seed": cfg.seed,
+    return {**_alignment_key(cfg),
             "state_layouts": {cfg.src: layouts["src"].to_json(), cfg.tgt: layouts["tgt"].to_json()}}
+
+
+def _resume_point(cfg: TransferConfig, acfg, run: RunDir):
+    """What an unfinished run in ``cfg.out`` (interrupted, or failed after alignment) left to
+    continue from: its finished alignment (returned: only adaptation onwards runs again), or an
+    interrupted one (``align_state.pt``, which ``align`` continues after its last epoch). Either is
+    refused, naming the fields, if made with other options. None for a new or finished run."""
+    from xrobot.align import resumable_alignment
+
+    if cfg.method == "gama" or cfg.align_from or run.read_status().get("state") in (None, "complete"):
+        return None
+    return resumable_alignment(run.path, acfg, _alignment_key(cfg))
+
+
+def _check_layouts(path: Path, have: dict, cfg: TransferConfig, layouts) -> None:
+    if have.get("state_layouts") != _alignment_meta(cfg, layouts)["state_layouts"]:
+        raise XRobotError(f"{str(path)!r}: its robots' state layouts differ from this run's demo files "
+                          f"(collected by another xrobot version?)")
 
 
 def _load_alignment(cfg: TransferConfig, acfg, layouts):
@@ -333,9 +364,7 @@ def _load_alignment(cfg: TransferConfig, acfg, layouts):
     from xrobot.align import load_checkpoint, read_alignment_meta
 
     path, have = read_alignment_meta(cfg.align_from)  # robots, method, tasks: checked by validate()
-    if have["state_layouts"] != _alignment_meta(cfg, layouts)["state_layouts"]:
-        raise XRobotError(f"--align-from {str(path)!r}: its robots' state layouts differ from this "
-                          f"run's demo files (collected by another xrobot version?)")
+    _check_layouts(path, have, cfg, layouts)
     aligned = load_checkpoint(path)
     acfg.check_architecture(aligned.config)
     return aligned
@@ -345,22 +374,26 @@ def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, p
                   normalizers, alignment_meta: dict, aligned=None):
     """The paper's method: alignment on both robots' proxy tasks (or ``aligned``'s, reused), then
     adaptation. The model as alignment left it is saved to ``aligned.pt`` for ``--align-from``."""
-    from xrobot.align import (LatentPolicyModel, adapt, align, reused_alignment_record, save_alignment,
-                              save_checkpoint)
+    from xrobot.align import (ALIGN_STATE_FILE, LatentPolicyModel, adapt, align, resumed_alignment_record,
+                              reused_alignment_record, save_alignment, save_checkpoint)
 
     src_proxy, tgt_proxy, src_target = data
     if aligned is None:
         model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
                                   [src_proxy.action_dim, tgt_proxy.action_dim], NUM_TASKS, acfg)
         t = time.time()
-        hist = align(model, [src_proxy, tgt_proxy], acfg, progress=epoch_progress("align", cfg.progress))
+        state = run.path / ALIGN_STATE_FILE  # per-epoch state: an interrupted run resumes from it
+        hist = align(model, [src_proxy, tgt_proxy], acfg, progress=epoch_progress("align", cfg.progress),
+                     state_file=state)
         metrics["phases"]["align"] = {"seconds": time.time() - t, "history": hist}
         metrics["throughput"] = _throughput(model, hist, device)
         save_alignment(run.aligned, model, acfg, normalizers, alignment_meta, metrics["phases"]["align"],
                        throughput=metrics["throughput"], xrobot_version=__version__)
+        state.unlink(missing_ok=True)  # aligned.pt holds everything the rest of the run needs
     else:
         model = aligned.model.to(device)
-        metrics["phases"]["align"] = reused_alignment_record(aligned, cfg.align_from)
+        metrics["phases"]["align"] = (reused_alignment_record(aligned, cfg.align_from) if cfg.align_from
+                                      else resumed_alignment_record(aligned))
         if "throughput" in aligned.meta:
             metrics["throughput"] = aligned.meta["throughput"]
     phases.append("align")

@@ -13,12 +13,14 @@ Knows arrays, domain ids and task ids only -- never robosuite or ``maze``. Typic
 
 from xrobot.align.bench import matmul_gflops, measure_throughput, training_flops_per_sample
 from xrobot.align.checkpoint import (ALIGNED_FILE, FORMAT_VERSION, LoadedPolicy, load_checkpoint,
-                                     check_alignment, read_alignment_meta, reused_alignment_record,
-                                     save_alignment, save_checkpoint)
+                                     check_alignment, read_alignment_meta, resumable_alignment,
+                                     resumed_alignment_record, reused_alignment_record, save_alignment,
+                                     save_checkpoint)
 from xrobot.align.config import AlignConfig
 from xrobot.align.data import DomainData, Normalizer, fit_normalizers
 from xrobot.align.models import LatentPolicyModel
 from xrobot.align.runtime import resolve_device, seed_everything
+from xrobot.align.state import ALIGN_STATE_FILE, read_align_state
 from xrobot.align.train import adapt, align
 
 __all__ = [
@@ -38,6 +40,10 @@ __all__ = [
     "read_alignment_meta",
     "check_alignment",
     "reused_alignment_record",
+    "resumable_alignment",
+    "resumed_alignment_record",
+    "ALIGN_STATE_FILE",
+    "read_align_state",
     "resolve_device",
     "seed_everything",
     "matmul_gflops",

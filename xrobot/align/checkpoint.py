@@ -21,7 +21,8 @@ from xrobot.align.runtime import resolve_device
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["FORMAT_VERSION", "save_checkpoint", "load_checkpoint", "LoadedPolicy", "ALIGNED_FILE",
-           "save_alignment", "read_alignment_meta", "check_alignment", "reused_alignment_record"]
+           "save_alignment", "read_alignment_meta", "check_alignment", "reused_alignment_record",
+           "resumable_alignment", "resumed_alignment_record"]
 
 #: A run directory's model as alignment left it (before adaptation): ``--align-from`` reuses it.
 ALIGNED_FILE = "aligned.pt"
@@ -214,3 +215,38 @@ def reused_alignment_record(aligned: LoadedPolicy, align_from: str | Path) -> di
     phase = aligned.meta.get("align_phase", {})
     return {"seconds": 0.0, "reused_from": str(align_from), "reused_seconds": phase.get("seconds"),
             "config": aligned.config.to_dict(), "history": phase.get("history", {})}
+
+
+def resumable_alignment(run_dir: str | Path, cfg: AlignConfig,
+                        alignment: dict[str, Any]) -> LoadedPolicy | None:
+    """What an unfinished run in ``run_dir`` left to continue from instead of aligning again: its
+    finished alignment (``aligned.pt``, returned), or an interrupted one (``align_state.pt``: None
+    is returned and :func:`~xrobot.align.train.align` continues it after its last epoch), or
+    nothing (None). Either file is refused, naming the fields, unless made with ``cfg`` (the device
+    aside) and ``alignment``'s fields: a rerun with other options must neither adopt nor silently
+    overwrite it."""
+    from xrobot.align.state import ALIGN_STATE_FILE, read_align_state
+
+    path = Path(run_dir) / ALIGNED_FILE
+    if not path.is_file():
+        if (Path(run_dir) / ALIGN_STATE_FILE).exists():
+            read_align_state(Path(run_dir) / ALIGN_STATE_FILE, cfg)  # its data: checked when align starts
+        return None
+    payload = read_payload(path)
+    have_meta = json.loads(payload.get("meta_json", "{}")).get("alignment") or {}
+    want_cfg = json.loads(json.dumps(cfg.to_dict()))
+    diff = [f"{k}: aligned with {payload['config'].get(k)!r}, now {v!r}" for k, v in want_cfg.items()
+            if k != "device" and payload.get("config", {}).get(k) != v]
+    diff += [f"{k}: aligned with {have_meta.get(k)!r}, now {v!r}" for k, v in alignment.items()
+             if have_meta.get(k) != v]
+    if diff:
+        raise XRobotError(f"{str(path.parent)!r} is an unfinished run whose alignment was made with other "
+                          f"options ({'; '.join(diff)}); rerun with them to finish it, or use another "
+                          f"run directory")
+    return restore(payload, _KIND, FORMAT_VERSION, AlignConfig, LatentPolicyModel, LoadedPolicy, path)
+
+
+def resumed_alignment_record(aligned: LoadedPolicy) -> dict[str, Any]:
+    """``metrics["phases"]["align"]`` of a run continued from its own ``aligned.pt``: the
+    alignment's own record (seconds, history), marked as resumed."""
+    return {**aligned.meta.get("align_phase", {}), "resumed": True}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import torch
 
 from xrobot.errors import XRobotError
 
@@ -23,6 +24,17 @@ class IndexStream:
         self.n, self.batch, self.rng = int(n), int(batch), rng
         self._perm = rng.permutation(self.n)
         self._pos = 0
+
+    def state_dict(self) -> dict:
+        """The current pass (permutation and position): with the generator's state, enough to
+        continue the stream exactly (``xrobot.align.state``)."""
+        return {"perm": torch.from_numpy(self._perm.copy()), "pos": self._pos}
+
+    def load_state_dict(self, state: dict) -> None:
+        perm = np.asarray(state["perm"], dtype=self._perm.dtype)
+        if perm.shape != (self.n,):
+            raise XRobotError(f"sampler state is a pass over {perm.shape[0]} samples, this stream has {self.n}")
+        self._perm, self._pos = perm.copy(), int(state["pos"])
 
     def next(self) -> np.ndarray:
         parts, need = [], self.batch

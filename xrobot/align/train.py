@@ -13,6 +13,7 @@ epoch's row (a dict with ``phase``, ``epoch``, ``epochs`` and the metrics).
 from __future__ import annotations
 
 import contextlib
+import os
 import time
 from typing import Callable, Iterator
 
@@ -28,6 +29,7 @@ from xrobot.align.losses import (adversarial_loss, bc_loss, discriminator_accura
 from xrobot.align.models import LatentPolicyModel
 from xrobot.align.runtime import resolve_device, seed_everything
 from xrobot.align.sampling import IndexStream, steps_per_epoch
+from xrobot.align.state import data_fingerprint, read_align_state, restore_align_state, save_align_state
 from xrobot.errors import XRobotError
 
 __all__ = ["align", "adapt", "frozen", "Progress", "History"]
@@ -83,7 +85,7 @@ def _finish_epoch(history: History, row: dict, progress: Progress | None) -> Non
 
 
 def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig | None = None,
-          progress: Progress | None = None) -> History:
+          progress: Progress | None = None, state_file: str | os.PathLike | None = None) -> History:
     """Alignment phase (paper Sec. 4.1): learn the shared latent space from proxy-task data.
 
     Each step draws ``batch_size // D`` samples from *every* domain (balanced, because the domains'
@@ -108,6 +110,11 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     not trained on is measured all the same, so runs of either kind report both), ``steps,
     samples, wall_s, samples_per_s`` (samples = state-action pairs through the model, all domains
     together).
+
+    With ``state_file``, the training state is written there after every epoch and, if the file
+    exists at the start, training continues after its last epoch, bit-identical to an
+    uninterrupted run (refused, naming the field, for other options or data: see
+    :mod:`xrobot.align.state`). The file is left in place; the caller removes it when done.
     """
     cfg = (cfg or model.cfg).validate()
     cfg.check_architecture(model.cfg)
@@ -137,9 +144,15 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
                     for p in model.component(name).parameters()]
     opt = torch.optim.Adam(model_params, lr=cfg.lr)
     disc_opt = torch.optim.Adam(model.discriminator.parameters(), lr=cfg.lr)
+    optimizers = {"model": opt, "discriminator": disc_opt}
     history: History = {}
+    done = 0
+    fingerprint = data_fingerprint(domains) if state_file is not None else None
+    if state_file is not None and os.path.exists(state_file):
+        saved = read_align_state(state_file, cfg, fingerprint)
+        done, history = restore_align_state(saved, model, optimizers, rng, streams)
 
-    for epoch in range(1, cfg.align_epochs + 1):
+    for epoch in range(done + 1, cfg.align_epochs + 1):
         start = time.perf_counter()
         # summed on device (one sync per epoch): ALIGN_METRICS, then each domain's BC loss
         sums = torch.zeros(len(ALIGN_METRICS) + len(tensors), device=device)
@@ -192,7 +205,12 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
         row = {"phase": "align", "epoch": epoch, "epochs": cfg.align_epochs,
                **dict(zip(ALIGN_METRICS, means)), **per_domain_bc, "steps": steps, "samples": samples,
                "wall_s": wall, "samples_per_s": samples / wall}
-        _finish_epoch(history, row, progress)
+        _finish_epoch(history, row, None)
+        if state_file is not None:  # before progress: an interrupt there keeps this epoch
+            save_align_state(state_file, epoch=epoch, cfg=cfg, fingerprint=fingerprint, model=model,
+                             optimizers=optimizers, rng=rng, streams=streams, history=history)
+        if progress is not None:
+            progress(row)
     return history
 
 

@@ -19,8 +19,9 @@ def epoch_progress(desc: str, enabled: bool = True) -> Callable[[dict], None]:
 
     def callback(row: dict) -> None:
         if state["bar"] is None:
-            state["bar"] = tqdm(total=row["epochs"], desc=desc, unit="epoch", disable=not enabled,
-                                file=sys.stderr)
+            # a resumed alignment's first row is a later epoch: the bar starts where it left off
+            state["bar"] = tqdm(total=row["epochs"], initial=row["epoch"] - 1, desc=desc, unit="epoch",
+                                disable=not enabled, file=sys.stderr)
         state["bar"].update(1)
         state["bar"].set_postfix({k: f"{row[k]:.3g}" for k in SHOWN if k in row})
         if row["epoch"] >= row["epochs"]:
