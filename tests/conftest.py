@@ -59,3 +59,29 @@ def small_collection(tmp_path_factory):
     result = collect(CollectConfig(robot="UR5e", tasks=[0, 4], episodes=2, workers=1, seed=3,
                                    out=str(out), video=1, video_size=128, progress=False))
     return result
+
+
+class TrainingProgress:
+    """Stand-ins for ``xrobot.report.epoch_progress`` (patched into a pipeline module): one that
+    raises KeyboardInterrupt after an epoch of a phase, as Ctrl-C would, and one that records the
+    ``(phase, epoch)`` of every finished epoch in ``self.seen``."""
+
+    def __init__(self):
+        self.seen: list[tuple[str, int]] = []
+
+    @staticmethod
+    def interrupt_after(phase: str, epoch: int):
+        def factory(desc, enabled=True):
+            def callback(row):
+                if desc == phase and row["epoch"] == epoch:
+                    raise KeyboardInterrupt
+            return callback
+        return factory
+
+    def record(self, desc, enabled=True):
+        return lambda row: self.seen.append((desc, row["epoch"]))
+
+
+@pytest.fixture
+def training_progress() -> TrainingProgress:
+    return TrainingProgress()

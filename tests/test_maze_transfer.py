@@ -223,7 +223,8 @@ def test_tsne_separates_clusters():
 
 
 @pytest.mark.parametrize("phase, epoch", [("align", 2), ("adapt", 1)])
-def test_an_interrupted_run_resumes_to_the_uninterrupted_checkpoint(tiny_run, tmp_path, monkeypatch, phase, epoch):
+def test_an_interrupted_run_resumes_to_the_uninterrupted_checkpoint(tiny_run, tmp_path, monkeypatch,
+                                                                     training_progress, phase, epoch):
     """Ctrl-C in alignment (resumed from align_state.pt) or after it (from aligned.pt): rerunning
     the same command finishes the run with the checkpoint an uninterrupted run makes."""
     import dataclasses
@@ -240,13 +241,7 @@ def test_an_interrupted_run_resumes_to_the_uninterrupted_checkpoint(tiny_run, tm
     run_maze_transfer(straight)
     resumed = dataclasses.replace(straight, out=str(tmp_path / "resumed"))
 
-    def interrupting(desc, enabled=True):
-        def callback(row):
-            if desc == phase and row["epoch"] == epoch:
-                raise KeyboardInterrupt
-        return callback
-
-    monkeypatch.setattr(mt, "epoch_progress", interrupting)
+    monkeypatch.setattr(mt, "epoch_progress", training_progress.interrupt_after(phase, epoch))
     with pytest.raises(KeyboardInterrupt):
         run_maze_transfer(resumed)
     run = RunDir(resumed.out)
@@ -256,10 +251,9 @@ def test_an_interrupted_run_resumes_to_the_uninterrupted_checkpoint(tiny_run, tm
         run_maze_transfer(dataclasses.replace(resumed, lr=3e-3))
     assert run.read_status()["state"] == "interrupted"
 
-    seen = []
-    monkeypatch.setattr(mt, "epoch_progress", lambda desc, enabled=True: lambda row: seen.append((desc, row["epoch"])))
+    monkeypatch.setattr(mt, "epoch_progress", training_progress.record)
     m = run_maze_transfer(resumed)
-    assert [e for d, e in seen if d == "align"] == ([3] if phase == "align" else [])
+    assert [e for d, e in training_progress.seen if d == "align"] == ([3] if phase == "align" else [])
     assert m["phases"]["align"].get("resumed", False) == (phase == "adapt")
     assert not (run.path / ALIGN_STATE_FILE).exists() and run.read_status()["state"] == "complete"
     first = torch.load(RunDir(straight.out).checkpoint, weights_only=True)["model_state"]

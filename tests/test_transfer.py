@@ -116,7 +116,8 @@ def test_interrupted_run_says_so(tmp_path, monkeypatch, tiny_run):
 
 
 @pytest.mark.parametrize("phase, epoch", [("align", 1), ("adapt", 1)])
-def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run, phase, epoch):
+def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run, training_progress,
+                                                 phase, epoch):
     """Ctrl-C in alignment (continued from align_state.pt) or after it (from aligned.pt): the same
     command again finishes the run with the uninterrupted run's checkpoint, aligning no epoch twice."""
     import torch
@@ -127,13 +128,7 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
     cfg, _ = tiny_run
     again = TransferConfig(**{**cfg.__dict__, "out": str(tmp_path / "r"), "episodes": 1, "video": 0})
 
-    def interrupting(desc, enabled=True):
-        def callback(row):
-            if desc == phase and row["epoch"] == epoch:
-                raise KeyboardInterrupt
-        return callback
-
-    monkeypatch.setattr(tr, "epoch_progress", interrupting)
+    monkeypatch.setattr(tr, "epoch_progress", training_progress.interrupt_after(phase, epoch))
     with pytest.raises(KeyboardInterrupt):
         run_transfer(again)
     run = RunDir(again.out)
@@ -144,10 +139,9 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
         run_transfer(TransferConfig(**{**again.__dict__, "lam": 2.0}))
     assert run.config.read_text() == before  # refused before anything was overwritten
 
-    seen = []
-    monkeypatch.setattr(tr, "epoch_progress", lambda desc, enabled=True: lambda row: seen.append((desc, row["epoch"])))
+    monkeypatch.setattr(tr, "epoch_progress", training_progress.record)
     m = run_transfer(again)
-    assert [e for d, e in seen if d == "align"] == ([2] if phase == "align" else [])
+    assert [e for d, e in training_progress.seen if d == "align"] == ([2] if phase == "align" else [])
     assert m["phases"]["align"].get("resumed", False) == (phase == "adapt")
     assert run.read_status()["state"] == "complete" and not (run.path / ALIGN_STATE_FILE).exists()
     first = torch.load(RunDir(cfg.out).checkpoint, weights_only=True)["model_state"]
