@@ -41,7 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["OBS_DIM", "ACTION_DIM", "WALKER_OBS_DIM", "TARGET_SPEED", "MAX_STEER", "learner_input", "JOINT_SIGN", "DIRECTIONS", "AntWalkEnv", "AntWalker", "ant_xml_path", "rotate_qpos", "rotate_qvel", "rotate_obs",
+__all__ = ["OBS_DIM", "ACTION_DIM", "WALKER_OBS_DIM", "TARGET_SPEED", "MAX_STEER", "learner_input", "JOINT_SIGN",
+           "DIRECTIONS", "AntWalkEnv", "AntWalker", "ant_xml_path", "rotate_qpos", "rotate_qvel", "rotate_obs",
            "rotate_action", "quarter_turns_to"]
 
 OBS_DIM = 27

@@ -160,7 +160,8 @@ def _cmd_transfer(args) -> int:
     base = dict(QUICK) if args.quick else {}
     given = {"scale": args.scale, "demos": args.demos, "align_epochs": args.align_epochs,
              "adapt_epochs": args.adapt_epochs, "max_steps_per_epoch": args.max_steps_per_epoch,
-             "min_steps_per_epoch": args.min_steps_per_epoch, "episodes": args.episodes, "source_episodes": args.source_episodes,
+             "min_steps_per_epoch": args.min_steps_per_epoch, "episodes": args.episodes,
+             "source_episodes": args.source_episodes,
              "lr": args.lr, "batch_size": args.batch_size, "width": args.width,
              "video": 0 if args.no_video else args.video}
     base.update({k: v for k, v in given.items() if v is not None})

@@ -53,8 +53,8 @@ from xrobot.envs.layout import StateLayout
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["SCALES", "DEFAULT_ACTION_NOISE", "default_action_noise", "demos_per_goal", "MazeCollectConfig",
-           "MazeCollectResult", "collect", "collect_setting", "default_demo_path", "episode_seed", "domain_layout", "env_args",
-           "check_demo_file"]
+           "MazeCollectResult", "collect", "collect_setting", "default_demo_path", "episode_seed", "domain_layout",
+           "env_args", "check_demo_file"]
 
 SCALES = ("paper", "small", "tiny")
 #: Default DART action noise of each agent's expert (``maze.experts.run_expert_episode``). The

@@ -17,8 +17,9 @@ the one place the ids are defined (``tests/test_maze_envs.py`` checks it against
         cell: (5,3)  (5,4)  (5,6)  (6,1)  (6,2)  (6,3)  (6,5)  (6,6)
 
 Cell ``(i, j)`` has its centre at ``x = s (j + 0.5 - W/2)``, ``y = s (H/2 - i - 0.5)`` (the env's
-``cell_rowcol_to_xy``), with ``s`` the agent's metres per cell (point 1, ant 4). In a transfer run one goal is the target task and all the others are the
-proxy tasks (paper: 6 for umaze, 25 for medium).
+``cell_rowcol_to_xy``), with ``s`` the agent's metres per cell (point 1, ant 4). In a transfer run
+one goal is the target task and all the others are the proxy tasks (paper: 6 for umaze, 25 for
+medium).
 
 An episode: ``reset`` puts the goal in its cell and the agent in a start cell (uniformly random
 among the other free cells unless given), both with a uniform noise of +-0.25 m per axis; the env

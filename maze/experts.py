@@ -9,8 +9,9 @@
   waypoint, so it never overshoots.
 - Ant: the learned walker (:class:`maze.ant.AntWalker`, PPO, shipped as ``assets/ant_walker.npz``)
   walks the heading ``waypoint - pos`` at its trained speed; it moves on to the next waypoint
-  ``ANT_SWITCH_AHEAD`` (m) before reaching a cell centre along the path (see :class:`AntExpert`). This is the paper's "PPO agent that moves
-  one square up, down, left or right, composed with BFS" (App. C.2).
+  ``ANT_SWITCH_AHEAD`` (m) before reaching a cell centre along the path (see :class:`AntExpert`).
+  This is the paper's "PPO agent that moves one square up, down, left or right, composed with
+  BFS" (App. C.2).
 
 Waypoints are the centres of the BFS path's cells after the start cell, ending in the goal cell's
 centre. The experts aim at the goal *cell* (the task), not at the episode's noisy goal point,

@@ -754,7 +754,8 @@ def _charts(metrics: dict) -> list[tuple[str, dict]]:
     ph = metrics.get("phases", {})
     al, ad, al0 = (ph.get(k, {}).get("history", {}) for k in ("align", "adapt", "align_no_adv"))
     if al:
-        out.append(("alignment: losses", {k: al[k] for k in ("bc_loss", "adv_loss", "gen_loss", "disc_loss") if k in al}))
+        out.append(("alignment: losses",
+                    {k: al[k] for k in ("bc_loss", "adv_loss", "gen_loss", "disc_loss") if k in al}))
         per_domain = {k: v for k, v in al.items() if k.startswith("bc_loss_domain")}
         if per_domain:  # domain 0 = source, 1 = target: whose imitation lags
             out.append(("alignment: BC loss per domain", per_domain))

@@ -121,7 +121,8 @@ def run_config(args, r: dict):
                              adapt_epochs=args.adapt_epochs, max_steps_per_epoch=args.max_steps_per_epoch,
                              min_steps_per_epoch=args.min_steps_per_epoch,
                              lr=args.lr, width=args.d_width if s.key in ("D", "MR") else None,
-                             batch_size=args.d_batch if s.key in ("D", "MR") else None, compare_no_adv=args.compare_no_adv and s.correspondence,
+                             batch_size=args.d_batch if s.key in ("D", "MR") else None,
+                             compare_no_adv=args.compare_no_adv and s.correspondence,
                              disc_grad_penalty=args.disc_grad_penalty, expert_noise=args.expert_noise,
                              threads=args.threads, progress=False)
 

@@ -51,4 +51,5 @@ class ArmIK:
         q = self.q_home.copy()
         q[self.arm_idx] = q_arm
         self.config.update(q)
-        return float(np.linalg.norm(self.config.get_transform_frame_to_world(self.site, "site").translation() - target_pos))
+        site = self.config.get_transform_frame_to_world(self.site, "site")
+        return float(np.linalg.norm(site.translation() - target_pos))
