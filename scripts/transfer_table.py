@@ -142,12 +142,19 @@ def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
     import torch
 
     torch.set_num_threads(args["threads"])
+    from xrobot.report import RunDir
     from xrobot.transfer import run_transfer
 
     done = finished_cell(variant, seed, task, args)
     if done is not None:
         return done
-    return run_transfer(cell_config(variant, seed, task, args))
+    cfg = cell_config(variant, seed, task, args)
+    # cells run without progress bars (several share one terminal): say what started and where,
+    # and whether it continues an interrupted run (its status.json says how far it got)
+    state = RunDir(cfg.out).read_status().get("state")
+    print(f"start {variant} seed {seed} task {task}: {cfg.out}" +
+          (f" (unfinished, status {state!r}: continuing it)" if state else ""), flush=True)
+    return run_transfer(cfg)
 
 
 def main() -> None:
