@@ -584,18 +584,6 @@ def run_maze_transfer(cfg: MazeTransferConfig) -> dict:
         torch.set_num_threads(threads)
 
 
-def _resume_point(cfg: MazeTransferConfig, acfg, run: RunDir):
-    """What an unfinished run in ``cfg.out`` left to continue from: its finished alignment
-    (returned), or an interrupted one (``align_state.pt``, continued by ``align``); either refused,
-    naming the fields, if made with other options. None for a new or finished run (as in
-    ``xrobot.transfer``)."""
-    from xrobot.align import resumable_alignment
-
-    if cfg.method == "gama" or cfg.align_from or run.read_status().get("state") in (None, "complete"):
-        return None
-    return resumable_alignment(run.path, acfg, cfg._alignment_key())
-
-
 def _run(cfg: MazeTransferConfig) -> dict:
     from xrobot.align import (ALIGN_STATE_FILE, LatentPolicyModel, LoadedPolicy, adapt, align, fit_normalizers,
                               load_checkpoint, read_alignment_meta, resumed_alignment_record,
@@ -605,7 +593,9 @@ def _run(cfg: MazeTransferConfig) -> dict:
     s = get_setting(cfg.setting)
     acfg = cfg.align_config()
     run = RunDir(cfg.out).create()
-    resumed = _resume_point(cfg, acfg, run)  # checked before anything in the directory is overwritten
+    # an unfinished run here continues (checked before anything in the directory is overwritten)
+    resumed = (None if cfg.method == "gama" or cfg.align_from else
+               run.unfinished_alignment(acfg, cfg._alignment_key(), announce=cfg.progress))
     run.config.write_text(json.dumps({"maze_transfer": asdict(cfg), "align": acfg.to_dict(),
                                       "setting": s.to_dict(), "xrobot_version": __version__}, indent=2))
     run.set_status("running", phases=[])
@@ -634,8 +624,6 @@ def _run(cfg: MazeTransferConfig) -> dict:
         aligned = load_checkpoint(read_alignment_meta(cfg.align_from)[0]) if cfg.align_from else resumed
         if aligned is not None:
             acfg.check_architecture(aligned.config)
-        if resumed is not None and cfg.progress:
-            print(f"resuming {run.path}: its alignment is finished ({run.aligned.name})", file=sys.stderr)
         normalizers = aligned.normalizers if aligned else fit_normalizers([src_proxy, tgt_proxy])
         data = [normalizers[SOURCE].apply(src_proxy), normalizers[TARGET].apply(tgt_proxy)]
         src_target_n = normalizers[SOURCE].apply(src_target)

@@ -259,7 +259,9 @@ def run_transfer(cfg: TransferConfig) -> dict:
     acfg = cfg.align_config()
     torch.set_num_threads(cfg.threads)
     run = RunDir(cfg.out).create()
-    resumed = _resume_point(cfg, acfg, run)  # checked before anything in the directory is overwritten
+    # an unfinished run here continues (checked before anything in the directory is overwritten)
+    resumed = (None if cfg.method == "gama" or cfg.align_from else
+               run.unfinished_alignment(acfg, _alignment_key(cfg), announce=cfg.progress))
     run.config.write_text(json.dumps({"transfer": asdict(cfg), "align": acfg.to_dict(),
                                       "xrobot_version": __version__}, indent=2))
     run.set_status("running", phases=[])
@@ -281,8 +283,6 @@ def run_transfer(cfg: TransferConfig) -> dict:
         aligned = _load_alignment(cfg, acfg, layouts) if cfg.align_from else resumed
         if resumed is not None:
             _check_layouts(run.aligned, resumed.meta["alignment"], cfg, layouts)
-            if cfg.progress:
-                print(f"resuming {run.path}: its alignment is finished ({run.aligned.name})", file=sys.stderr)
         normalizers = aligned.normalizers if aligned else fit_normalizers([src_proxy, tgt_proxy])
         data = [normalizers[0].apply(src_proxy), normalizers[1].apply(tgt_proxy),
                 normalizers[0].apply(src_target)]
@@ -339,18 +339,6 @@ def _alignment_meta(cfg: TransferConfig, layouts) -> dict:
     """What an alignment depends on, stored in ``aligned.pt`` and checked by ``--align-from``."""
     return {**_alignment_key(cfg),
             "state_layouts": {cfg.src: layouts["src"].to_json(), cfg.tgt: layouts["tgt"].to_json()}}
-
-
-def _resume_point(cfg: TransferConfig, acfg, run: RunDir):
-    """What an unfinished run in ``cfg.out`` (interrupted, or failed after alignment) left to
-    continue from: its finished alignment (returned: only adaptation onwards runs again), or an
-    interrupted one (``align_state.pt``, which ``align`` continues after its last epoch). Either is
-    refused, naming the fields, if made with other options. None for a new or finished run."""
-    from xrobot.align import resumable_alignment
-
-    if cfg.method == "gama" or cfg.align_from or run.read_status().get("state") in (None, "complete"):
-        return None
-    return resumable_alignment(run.path, acfg, _alignment_key(cfg))
 
 
 def _check_layouts(path: Path, have: dict, cfg: TransferConfig, layouts) -> None:
