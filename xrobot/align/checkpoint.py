@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from xrobot.align.config import AlignConfig
+from xrobot.align.config import AlignConfig, config_differences
 from xrobot.align.data import Normalizer
 from xrobot.align.models import LatentPolicyModel
 from xrobot.align.runtime import resolve_device
@@ -234,11 +234,9 @@ def resumable_alignment(run_dir: str | Path, cfg: AlignConfig,
         return None
     payload = read_payload(path)
     have_meta = json.loads(payload.get("meta_json", "{}")).get("alignment") or {}
-    want_cfg = json.loads(json.dumps(cfg.to_dict()))
-    diff = [f"{k}: aligned with {payload['config'].get(k)!r}, now {v!r}" for k, v in want_cfg.items()
-            if k != "device" and payload.get("config", {}).get(k) != v]
-    diff += [f"{k}: aligned with {have_meta.get(k)!r}, now {v!r}" for k, v in alignment.items()
-             if have_meta.get(k) != v]
+    labels = ("aligned with", "now")
+    diff = config_differences(cfg.to_dict(), payload.get("config", {}), ignore=("device",), labels=labels)
+    diff += config_differences(alignment, have_meta, labels=labels)
     if diff:
         raise XRobotError(f"{str(path.parent)!r} is an unfinished run whose alignment was made with other "
                           f"options ({'; '.join(diff)}); rerun with them to finish it, or use another "

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from xrobot.align.config import AlignConfig
+from xrobot.align.config import AlignConfig, config_differences
 from xrobot.align.data import DomainData
 from xrobot.align.sampling import IndexStream
 from xrobot.errors import XRobotError
@@ -89,10 +89,8 @@ def read_align_state(path: str | Path, cfg: AlignConfig, fingerprint: str | None
     if payload.get("format_version") != _FORMAT_VERSION:
         raise XRobotError(f"{str(path)!r} has alignment-state format {payload.get('format_version')}, "
                           f"this xrobot resumes format {_FORMAT_VERSION}; delete it to align from the start")
-    saved = json.loads(payload["config_json"])
-    want = json.loads(json.dumps(cfg.to_dict()))
-    diff = [f"{k}: saved {saved.get(k)!r}, now {v!r}" for k, v in want.items()
-            if k not in _RESUMABLE_FIELDS and saved.get(k) != v]
+    diff = config_differences(cfg.to_dict(), json.loads(payload["config_json"]), ignore=_RESUMABLE_FIELDS,
+                              labels=("saved", "now"))
     if diff:
         raise XRobotError(f"{str(path)!r} is an interrupted alignment with other options "
                           f"({'; '.join(diff)}); rerun with its options to resume it, or use another "

@@ -6,11 +6,11 @@ import json
 import os
 import sys
 import time
-from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
 
+from xrobot.align.config import config_differences  # re-exported: the tables use it from here
 from xrobot.errors import XRobotError
 
 __all__ = ["RunDir", "config_differences"]
@@ -61,22 +61,6 @@ class RunDir:
         if announce and what:
             print(f"continuing the unfinished run {self.path} from {what}", file=sys.stderr)
         return aligned
-
-
-def config_differences(want: Mapping, have: Mapping, defaults: Mapping | None = None,
-                       ignore: Iterable[str] = ()) -> list[str]:
-    """``"key: run X, wanted Y"`` for every key of ``want`` (but ``ignore``) whose value in a saved
-    run's config ``have`` differs: how a table tells a finished run it may reuse from one made with
-    other options. A key ``have`` lacks takes ``defaults``' value (the run predates the field, which
-    had its default then). Values compare as JSON sees them: a tuple equals the list it was saved as."""
-    have = {**(defaults or {}), **have}
-    skip = set(ignore)
-    return [f"{k}: run {have.get(k)!r}, wanted {w!r}" for k, w in want.items()
-            if k not in skip and _plain(have.get(k)) != _plain(w)]
-
-
-def _plain(value):
-    return json.loads(json.dumps(value, default=_json_default))
 
 
 def _json_default(o):
