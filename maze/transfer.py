@@ -585,9 +585,9 @@ def run_maze_transfer(cfg: MazeTransferConfig) -> dict:
 
 
 def _run(cfg: MazeTransferConfig) -> dict:
-    from xrobot.align import (ALIGN_STATE_FILE, LatentPolicyModel, LoadedPolicy, adapt, align, fit_normalizers,
-                              load_checkpoint, read_alignment_meta, resumed_alignment_record,
-                              reused_alignment_record, save_alignment, save_checkpoint)
+    from xrobot.align import (ALIGN_STATE_FILE, LatentPolicyModel, LoadedPolicy, adapt, align, alignment_phase,
+                              fit_normalizers, load_checkpoint, read_alignment_meta, resumed_alignment_record,
+                              reused_alignment_record, save_alignment, save_checkpoint, saved_align_epochs)
     from xrobot.align.runtime import resolve_device, seed_everything
 
     s = get_setting(cfg.setting)
@@ -637,10 +637,12 @@ def _run(cfg: MazeTransferConfig) -> dict:
         else:
             model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
                                       [src_proxy.action_dim, tgt_proxy.action_dim], n_tasks, acfg)
-            t = time.time()
             state = run.path / ALIGN_STATE_FILE  # per-epoch state: an interrupted run resumes from it
+            resumed_epochs = saved_align_epochs(state)
+            t = time.time()
             hist = align(model, data, acfg, progress=epoch_progress("align", cfg.progress), state_file=state)
-            done("align", t, history=hist)
+            record = alignment_phase(hist, time.time() - t, resumed_epochs)
+            done("align", time.time() - record.pop("seconds"), **record)
             save_alignment(run.aligned, model, acfg, normalizers, cfg._alignment_key(),
                            metrics["phases"]["align"], xrobot_version=__version__)
             state.unlink(missing_ok=True)  # aligned.pt holds everything the rest of the run needs

@@ -561,7 +561,7 @@ def _stop_after(epoch: int):
 @pytest.mark.parametrize("kw", [dict(), dict(disc_grad_penalty=1.0, method="ours-s"),
                                 dict(align_loss="mmd", min_steps_per_epoch=9)])
 def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
-    from xrobot.align.state import ALIGN_STATE_FILE
+    from xrobot.align.state import ALIGN_STATE_FILE, saved_align_epochs
 
     strip = lambda h: {k: v for k, v in h.items() if k not in ("wall_s", "samples_per_s")}
     domains = tiny_problem(n=(200, 50))  # unequal domains: the small one's sampler wraps mid-epoch
@@ -573,7 +573,7 @@ def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
     first = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
     with pytest.raises(_Interrupt):
         align(first, domains, cfg, progress=_stop_after(2), state_file=state)
-    assert state.exists()
+    assert state.exists() and saved_align_epochs(state) == 2
     # a fresh process would build a fresh model: its weights are overwritten by the state's
     seed_everything(cfg.seed + 99)
     resumed = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
@@ -587,6 +587,18 @@ def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
     again = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
     align(again, domains, cfg, progress=lambda r: seen.append(r["epoch"]), state_file=state)
     assert seen == [3, 4] and all(torch.equal(w1[k], v) for k, v in weights(again).items())
+
+
+def test_a_resumed_alignment_counts_the_earlier_epochs_time(tmp_path):
+    from xrobot.align.state import alignment_phase, saved_align_epochs
+
+    history = {"epoch": [1, 2, 3], "wall_s": [2.0, 3.0, 5.0]}
+    assert alignment_phase(history, 5.5, 0) == {"seconds": 5.5, "history": history}
+    resumed = alignment_phase(history, 5.5, 2)  # epochs 1-2 ran before the interruption
+    assert resumed["seconds"] == pytest.approx(10.5) and resumed["resumed_after_epoch"] == 2
+    assert saved_align_epochs(tmp_path / "missing.pt") == 0
+    (tmp_path / "garbage.pt").write_bytes(b"not a state")
+    assert saved_align_epochs(tmp_path / "garbage.pt") == 0  # align's own read says why
 
 
 def test_resuming_with_other_options_or_data_is_refused(tmp_path):

@@ -255,6 +255,9 @@ def test_an_interrupted_run_resumes_to_the_uninterrupted_checkpoint(tiny_run, tm
     m = run_maze_transfer(resumed)
     assert [e for d, e in training_progress.seen if d == "align"] == ([3] if phase == "align" else [])
     assert m["phases"]["align"].get("resumed", False) == (phase == "adapt")
+    align_phase = m["phases"]["align"]  # the whole alignment's cost, earlier process included
+    assert align_phase.get("resumed_after_epoch") == (epoch if phase == "align" else None)
+    assert align_phase["seconds"] >= sum(align_phase["history"]["wall_s"])
     assert not (run.path / ALIGN_STATE_FILE).exists() and run.read_status()["state"] == "complete"
     first = torch.load(RunDir(straight.out).checkpoint, weights_only=True)["model_state"]
     second = torch.load(run.checkpoint, weights_only=True)["model_state"]

@@ -143,6 +143,9 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
     m = run_transfer(again)
     assert [e for d, e in training_progress.seen if d == "align"] == ([2] if phase == "align" else [])
     assert m["phases"]["align"].get("resumed", False) == (phase == "adapt")
+    align_phase = m["phases"]["align"]  # the whole alignment's cost, earlier process included
+    assert align_phase.get("resumed_after_epoch") == (epoch if phase == "align" else None)
+    assert align_phase["seconds"] >= sum(align_phase["history"]["wall_s"])
     assert run.read_status()["state"] == "complete" and not (run.path / ALIGN_STATE_FILE).exists()
     first = torch.load(RunDir(cfg.out).checkpoint, weights_only=True)["model_state"]
     second = torch.load(run.checkpoint, weights_only=True)["model_state"]

@@ -362,18 +362,20 @@ def _train_method(cfg: TransferConfig, acfg, data, metrics: dict, run: RunDir, p
                   normalizers, alignment_meta: dict, aligned=None):
     """The paper's method: alignment on both robots' proxy tasks (or ``aligned``'s, reused), then
     adaptation. The model as alignment left it is saved to ``aligned.pt`` for ``--align-from``."""
-    from xrobot.align import (ALIGN_STATE_FILE, LatentPolicyModel, adapt, align, resumed_alignment_record,
-                              reused_alignment_record, save_alignment, save_checkpoint)
+    from xrobot.align import (ALIGN_STATE_FILE, LatentPolicyModel, adapt, align, alignment_phase,
+                              resumed_alignment_record, reused_alignment_record, save_alignment,
+                              save_checkpoint, saved_align_epochs)
 
     src_proxy, tgt_proxy, src_target = data
     if aligned is None:
         model = LatentPolicyModel([src_proxy.state_dim, tgt_proxy.state_dim],
                                   [src_proxy.action_dim, tgt_proxy.action_dim], NUM_TASKS, acfg)
-        t = time.time()
         state = run.path / ALIGN_STATE_FILE  # per-epoch state: an interrupted run resumes from it
+        resumed_epochs = saved_align_epochs(state)
+        t = time.time()
         hist = align(model, [src_proxy, tgt_proxy], acfg, progress=epoch_progress("align", cfg.progress),
                      state_file=state)
-        metrics["phases"]["align"] = {"seconds": time.time() - t, "history": hist}
+        metrics["phases"]["align"] = alignment_phase(hist, time.time() - t, resumed_epochs)
         metrics["throughput"] = _throughput(model, hist, device)
         save_alignment(run.aligned, model, acfg, normalizers, alignment_meta, metrics["phases"]["align"],
                        throughput=metrics["throughput"], xrobot_version=__version__)

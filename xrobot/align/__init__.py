@@ -20,7 +20,7 @@ from xrobot.align.config import AlignConfig
 from xrobot.align.data import DomainData, Normalizer, fit_normalizers
 from xrobot.align.models import LatentPolicyModel
 from xrobot.align.runtime import resolve_device, seed_everything
-from xrobot.align.state import ALIGN_STATE_FILE, read_align_state
+from xrobot.align.state import ALIGN_STATE_FILE, alignment_phase, read_align_state, saved_align_epochs
 from xrobot.align.train import adapt, align
 
 __all__ = [
@@ -44,6 +44,8 @@ __all__ = [
     "resumed_alignment_record",
     "ALIGN_STATE_FILE",
     "read_align_state",
+    "saved_align_epochs",
+    "alignment_phase",
     "resolve_device",
     "seed_everything",
     "matmul_gflops",

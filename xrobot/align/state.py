@@ -101,6 +101,31 @@ def read_align_state(path: str | Path, cfg: AlignConfig, fingerprint: str | None
     return payload
 
 
+def saved_align_epochs(path: str | Path) -> int:
+    """Finished epochs in the alignment state at ``path``; 0 if there is none (or it is unreadable:
+    :func:`read_align_state` says why when ``align`` reaches it). Lets a caller count the earlier
+    processes' share of a resumed alignment's wall time."""
+    path = Path(path)
+    if not path.exists():
+        return 0
+    try:  # mmap: only the header is read, not the 14 MB of weights
+        payload = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+        return int(payload["epoch"]) if isinstance(payload, dict) and payload.get("kind") == _KIND else 0
+    except Exception:
+        return 0
+
+
+def alignment_phase(history: dict, seconds: float, resumed_epochs: int) -> dict[str, Any]:
+    """``metrics["phases"]["align"]`` of an alignment that took ``seconds`` in this process after
+    resuming from ``resumed_epochs`` finished epochs: its seconds include the earlier processes'
+    epochs (their ``wall_s``), so a resumed run reports the alignment's whole cost."""
+    earlier = float(sum(history.get("wall_s", [])[:resumed_epochs]))
+    record: dict[str, Any] = {"seconds": seconds + earlier, "history": history}
+    if resumed_epochs:
+        record["resumed_after_epoch"] = int(resumed_epochs)
+    return record
+
+
 def restore_align_state(payload: dict, model: torch.nn.Module, optimizers: dict[str, torch.optim.Optimizer],
                         rng: np.random.Generator, streams: list[IndexStream]) -> tuple[int, dict]:
     """Load ``payload`` (from :func:`read_align_state`) into the live objects; returns the number
