@@ -8,7 +8,9 @@ Reuses the shared code: ``xrobot.data`` (HDF5 layout), ``xrobot.align`` (the met
     experts    BFS waypoint experts (force point: D4RL's PD controller; no-inertia point: P-control)
     collect    resumable demo collection per (maze, domain) into the shared HDF5 layout
     transfer   align on proxy goals, adapt on source demos of the target goal, zero-shot evaluation,
-               alignment score (Table 1) and latent-space picture, run directory + report
+               diagnostics, run directory + report
+    evaluate   batched rollouts of a policy on a domain, with video; re-evaluating a run directory
+    diagnostics  alignment score (Table 1), action transfer, latent-space picture
     analysis   t-SNE / PCA embedding and SVG scatter plots (no extra dependency)
     cli        ``xrobot maze collect|transfer|expert`` (hooked into ``xrobot.cli``)
 """

@@ -114,7 +114,7 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
                        description="Action errors of a finished ours / ours-s run on the source's "
                                    "target-goal demo states and their target counterparts: source, "
                                    "zero-shot, do-nothing, and the target decoder on source latent actions "
-                                   "(maze.transfer.action_transfer). Writes RUN_DIR/action_transfer.json.")
+                                   "(maze.diagnostics.action_transfer). Writes RUN_DIR/action_transfer.json.")
     g.add_argument("run_dir")
     g.set_defaults(func=_cmd_diagnose)
 
@@ -181,7 +181,7 @@ def _cmd_transfer(args) -> int:
 
 
 def _cmd_evaluate(args) -> int:
-    from maze.transfer import evaluate_maze_run
+    from maze.evaluate import evaluate_maze_run
 
     res = evaluate_maze_run(args.run_dir, domain=args.domain, goal=args.goal, episodes=args.episodes,
                             video=args.video, seed=args.seed, progress=not args.no_progress)
@@ -191,7 +191,7 @@ def _cmd_evaluate(args) -> int:
 
 
 def _cmd_diagnose(args) -> int:
-    from maze.transfer import diagnose_maze_run
+    from maze.diagnostics import diagnose_maze_run
 
     r = diagnose_maze_run(args.run_dir)
     print(f"action MSE on the target goal ({r['states']} demo states): source {r['source_action_mse']:.4f}, "

@@ -60,9 +60,12 @@ import numpy as np
 
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["AgentDef", "AgentMaze", "DomainDef", "MazeDef", "Setting", "AGENTS", "DOMAINS", "MAZES", "SETTINGS",
+__all__ = ["SOURCE", "TARGET", "AgentDef", "AgentMaze", "DomainDef", "MazeDef", "Setting", "AGENTS", "DOMAINS", "MAZES", "SETTINGS",
            "OBS_TRANSFORMS", "ACTION_TRANSFORMS", "DYNAMICS", "VELOCITY_SCALE",
            "get_setting", "get_domain", "get_maze", "available_settings"]
+
+#: Domain ids of a setting's source and target in the models, data and checkpoints.
+SOURCE, TARGET = 0, 1
 
 #: m/s of the no-inertia point at |action| = 1 (per axis). Chosen so that its P-controlled expert
 #: needs about as many steps per episode as the force point's waypoint expert (umaze ~73 vs ~68,

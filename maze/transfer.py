@@ -21,28 +21,13 @@ Phases: data (collect what is missing, load) -> align (proxy goals, both domains
 domain, for reference) -> alignment score (Table 1; settings with a known correspondence) ->
 latent picture (optionally beside a lam = 0 twin, Fig. 4 / 7).
 
-Alignment score (paper Sec. 5.3): a state decoder ``phi_x^-1: z -> s_x`` (an MLP) is trained on
-the source domain's latents ``z = phi(s_x, source)`` of 80 % of the source's proxy-goal states;
-on the other 20 %, each source state's corresponding target state ``s_y`` (the same world state as
-the target sees it, ``Setting.corresponding_target_obs``) is encoded by the *target* encoder and
-decoded: ``alignment_mse = mean ||phi_x^-1(phi(s_y, target)) - s_x||^2`` over the state's 4
-components, in raw units (m, m/s; also reported on normalised states). ``source_recon_mse`` is
-the same decoder on ``phi(s_x, source)``: the floor the score is measured against.
-
-Action transfer (not in the paper; same settings): on the source's *target-goal* demo states and
-their target-domain counterparts, the adapted policy's action error in each domain against the
-expert's (corresponding) action, beside the do-nothing baseline. It separates "the source policy
-never learnt the goal" (source error high) from "it did not transfer" (zero-shot error high, near
-the do-nothing error), offline and without a rollout. Two more numbers say how the latent actions
-line up: their gap between corresponding states (beside their power), and the target decoder's
-error when fed the *source* state's latent action (low only when both decoders read a latent
-action alike: a shared latent action space, which the method does not enforce).
+The alignment score, action transfer and latent picture are :mod:`maze.diagnostics`; the
+rollouts are :mod:`maze.evaluate`.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -51,19 +36,18 @@ from pathlib import Path
 import numpy as np
 
 from maze.collect import collect, default_demo_path, demos_per_goal, env_args, MazeCollectConfig, SCALES
+from maze.diagnostics import action_transfer, alignment_score, latent_picture
+from maze.envs import DEFAULT_TARGET_GOALS, cell_of, free_cells, num_tasks, parse_goal
+from maze.evaluate import evaluate_policy_on
 from maze.experts import default_walker
-from maze.envs import DEFAULT_TARGET_GOALS, MazeDomainEnv, cell_of, free_cells, num_tasks, parse_goal
-from maze.settings import available_settings, get_maze, get_setting
+from maze.settings import SOURCE, TARGET, get_maze, get_setting
 from xrobot import __version__
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.report import RunDir, epoch_progress, format_rows
 
-__all__ = ["METHODS", "MazeTransferConfig", "run_maze_transfer", "evaluate_policy_on",
-           "evaluate_maze_run", "alignment_score", "action_transfer", "diagnose_maze_run",
-           "latent_picture", "summary_rows", "summary_text", "eval_seed"]
+__all__ = ["METHODS", "MazeTransferConfig", "run_maze_transfer", "summary_rows", "summary_text"]
 
 METHODS = ("ours", "ours-s", "gama")
-SOURCE, TARGET = 0, 1  # domain ids
 
 
 @dataclass
@@ -268,305 +252,6 @@ def _load_domains(cfg: MazeTransferConfig, paths: dict[str, Path]):
     as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts)
     return (as_domain(src_proxy, SOURCE), as_domain(tgt, TARGET), as_domain(src_target, SOURCE),
             {"source": src.layout, "target": tgt.layout})
-
-
-# ---- evaluation ---------------------------------------------------------------------------------
-def eval_seed(seed: int, domain: str, goal: int, index: int) -> int:
-    """Evaluation episode seed; spawn key 1 keeps it apart from the demo seeds (maze.collect)."""
-    import zlib
-
-    return int(np.random.SeedSequence([seed, zlib.crc32(domain.encode()), goal, index],
-                                      spawn_key=(1,)).generate_state(1)[0])
-
-
-def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, seed: int = 0,
-                       video: int | None = 0, video_dir: str | Path | None = None, label: str = "",
-                       progress: bool = False, image_size: int = 192, frame_skip: int = 2,
-                       batch: int = 12) -> dict:
-    """Roll ``act(obs [N, n]) -> actions [N, a]`` out on ``domain`` for ``episodes`` random starts
-    to ``goal``.
-
-    Episodes run ``batch`` at a time in lockstep, one env each, and an env that finishes starts the
-    next episode at once, so the policy is called once per step on a batch (one episode at a time
-    spends ~3 ms per step in the network's Python overhead alone; an env costs ~0.1 s to build, so
-    the pool is not one env per episode). Each episode's outcome depends only on its seed (reset
-    calls ``mj_resetData``), not on which env or batch ran it.
-
-    Returns the robot case's evaluation dict (success_rate, episodes with index/seed/success/
-    length/video, seconds); ``num_unstable`` is 0 (the maze has no physics failures)."""
-    from tqdm import tqdm
-
-    n_video = episodes if video is None else min(video, episodes)
-    render = n_video > 0 and video_dir is not None
-    n_video = n_video if render else 0
-    t0 = time.time()
-    pool = max(1, min(episodes, max(batch, n_video)))
-    envs = [MazeDomainEnv(maze, domain, render=i < n_video, image_size=image_size) for i in range(pool)]
-    seeds = [eval_seed(seed, domain, goal, i) for i in range(episodes)]
-    success = np.zeros(episodes, bool)
-    length = np.zeros(episodes, int)
-    frames: dict[int, list] = {i: [] for i in range(n_video)}
-    start_cells: dict[int, list] = {}
-    running: dict[int, int] = {}  # env slot -> episode index
-    obs = np.zeros((pool, envs[0].domain.agent_def.obs_dim))
-    next_ep = 0
-
-    def start(slot: int) -> None:
-        nonlocal next_ep
-        if next_ep < episodes:
-            obs[slot] = envs[slot].reset(goal, seeds[next_ep])
-            start_cells[next_ep] = list(envs[slot].start_cell)
-            running[slot] = next_ep
-            next_ep += 1
-
-    for slot in range(pool):
-        start(slot)
-    bar = tqdm(total=episodes, desc=f"evaluate {maze}/{domain} goal {goal}", unit="ep",
-               disable=not progress, file=sys.stderr)
-    while running:
-        slots = sorted(running)
-        for slot in slots:
-            ep = running[slot]
-            if ep in frames and envs[slot].t % frame_skip == 0:
-                frames[ep].append(envs[slot].render_frame())
-        actions = np.asarray(act(obs[slots]), dtype=np.float64).reshape(len(slots), -1)
-        for slot, a in zip(slots, actions):
-            ep = running[slot]
-            obs[slot], success[ep], done = envs[slot].step(a)
-            length[ep] = envs[slot].t
-            if done:
-                if ep in frames:
-                    frames[ep].append(envs[slot].render_frame())
-                del running[slot]
-                bar.update(1)
-                bar.set_postfix(success=f"{success[:next_ep].mean():.2f}")
-                start(slot)
-    bar.close()
-    for env in envs:
-        env.close()
-    eps = []
-    for i in range(episodes):
-        ep = {"index": i, "seed": seeds[i], "start_cell": start_cells[i], "success": bool(success[i]),
-              "unstable": False, "length": int(length[i]), "video": None}
-        if i in frames:
-            from xrobot.video import caption, write_mp4
-
-            verdict = "SUCCESS" if success[i] else "fail"
-            color = (80, 255, 80) if success[i] else (255, 90, 90)
-            text = f"{label}{domain} goal {goal} ep {i}"
-            n = len(frames[i])
-            marked = [caption(f, f"{text} {verdict}" if j >= n - 8 else text,
-                              color if j >= n - 8 else (255, 255, 255)) for j, f in enumerate(frames[i])]
-            ep["video"] = str(write_mp4(Path(video_dir) / f"{maze}_{domain}_goal{goal}_ep{i:03d}.mp4",
-                                        marked, fps=min(25.0, 1.0 / (envs[0].dt * frame_skip))))
-        eps.append(ep)
-    rate = float(success.mean())
-    return {"robot": domain, "domain": domain, "maze": maze, "task_id": goal, "goal_cell": list(cell_of(maze, goal)),
-            "success_rate": rate, "success_rate_all": rate, "num_episodes": episodes, "num_unstable": 0,
-            "mean_length": float(length.mean()), "seconds": time.time() - t0, "episodes": eps}
-
-
-def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goal=None,
-                      episodes: int = 50, video: int | None = 0, seed: int = 0,
-                      progress: bool = True, write: bool = True, device: str = "cpu") -> dict:
-    """Evaluate a maze run's checkpoint on ``domain`` (default its target) and ``goal`` (default
-    its target goal) from the run directory alone."""
-    from xrobot.baselines import load_policy
-
-    run = RunDir(run_dir)
-    if not run.checkpoint.exists():
-        status = run.read_status().get("state", "no status.json")
-        raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
-    policy = load_policy(run.checkpoint, device=device)
-    meta = policy.meta
-    if meta.get("kind") != "maze":
-        raise XRobotError(f"{str(run.path)!r} is not a maze run (use `xrobot evaluate`)")
-    domain = domain or meta["target"]
-    if domain not in meta["domains"]:
-        raise bad_choice("domain for this run", domain, list(meta["domains"]))
-    goal = meta["target_goal"] if goal is None else parse_goal(meta["maze"], goal)
-    d = meta["domains"][domain]
-    vdir = (run.videos if not write else run.path / "evaluations" / f"{domain}_goal{goal}_seed{seed}")
-    label = f"{meta['setting']} {meta['method']} " if d == TARGET else f"{meta['setting']} source "
-    result = evaluate_policy_on(lambda o: policy.act(o, domain=d, task=goal), meta["maze"], domain, goal,
-                                episodes, seed, video, vdir, label=label, progress=progress)
-    if write:
-        out = run.path / "evaluations" / f"{domain}_goal{goal}_seed{seed}.json"
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2))
-    return result
-
-
-def diagnose_maze_run(run_dir: str | os.PathLike, write: bool = True) -> dict:
-    """:func:`action_transfer` of a finished run, from its directory and its demo files (the
-    source's target-goal demos it was adapted on); written to ``action_transfer.json`` there."""
-    from xrobot.baselines import load_policy
-    from xrobot.data.dataset import load_demo_arrays
-
-    run = RunDir(run_dir)
-    if not run.checkpoint.exists():
-        status = run.read_status().get("state", "no status.json")
-        raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
-    policy = load_policy(run.checkpoint)
-    meta = policy.meta
-    if meta.get("kind") != "maze":
-        raise XRobotError(f"{str(run.path)!r} is not a maze run")
-    if meta["method"] == "gama":
-        raise XRobotError(f"{str(run.path)!r} is a GAMA run: it has no latent action to diagnose; "
-                          f"valid methods: {', '.join(m for m in METHODS if m != 'gama')}")
-    s = get_setting(meta["setting"])
-    if not s.correspondence:
-        known = [k for k in available_settings() if get_setting(k).correspondence]
-        raise XRobotError(f"setting {s.key} ({s.title}) has no known state correspondence to diagnose; "
-                          f"valid settings: {', '.join(known)}")
-    tc = meta["transfer_config"]
-    path = default_demo_path(meta["maze"], s.source, tc["data_dir"])
-    if not path.exists():
-        raise XRobotError(f"{str(path)!r} (the run's source demos) does not exist; collect it with "
-                          f"`xrobot maze collect --domain {s.source} --maze {meta['maze']}`")
-    demos = load_demo_arrays(path, tasks=[meta["target_goal"]], max_demos_per_task=tc["demos"])
-    out = action_transfer(policy.model, policy.normalizers, s.key, demos.states, demos.actions,
-                          meta["target_goal"])
-    if write:
-        (run.path / "action_transfer.json").write_text(json.dumps(out, indent=2))
-    return out
-
-
-# ---- alignment score and latent picture ------------------------------------------------------------
-def _encode(model, states: np.ndarray, norm, domain: int) -> np.ndarray:
-    import torch
-
-    with torch.no_grad():
-        s = torch.from_numpy(np.ascontiguousarray(norm.normalize(states))).to(model.device)
-        return model.encode(s, domain).cpu().numpy()
-
-
-def alignment_score(model, normalizers, setting: str, source_states: np.ndarray, seed: int = 0,
-                    steps: int = 1000, batch: int = 256, hidden: int = 256, max_states: int = 20000) -> dict:
-    """Table 1's score for a trained model (see the module docstring). ``source_states`` are raw
-    source-domain states; their target counterparts come from the setting's correspondence."""
-    import torch
-    from torch import nn
-
-    s = get_setting(setting)
-    rng = np.random.default_rng(seed)
-    states = np.asarray(source_states, dtype=np.float32)
-    if len(states) > max_states:
-        states = states[rng.choice(len(states), max_states, replace=False)]
-    perm = rng.permutation(len(states))
-    n_train = int(0.8 * len(states))
-    train, test = states[perm[:n_train]], states[perm[n_train:]]
-    target_test = s.corresponding_target_obs(test).astype(np.float32)
-    was_training = model.training
-    model.eval()
-    z_train = torch.from_numpy(_encode(model, train, normalizers[SOURCE], SOURCE))
-    z_src = torch.from_numpy(_encode(model, test, normalizers[SOURCE], SOURCE))
-    z_tgt = torch.from_numpy(_encode(model, target_test, normalizers[TARGET], TARGET))
-    norm = normalizers[SOURCE]
-    y_train = torch.from_numpy(norm.normalize(train))
-    torch.manual_seed(seed)
-    dec = nn.Sequential(nn.Linear(z_train.shape[1], hidden), nn.ReLU(), nn.Linear(hidden, hidden),
-                        nn.ReLU(), nn.Linear(hidden, states.shape[1]))
-    opt = torch.optim.Adam(dec.parameters(), lr=1e-3)
-    t0 = time.time()
-    for _ in range(steps):
-        i = torch.from_numpy(rng.integers(0, len(z_train), batch))
-        loss = ((dec(z_train[i]) - y_train[i]) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    with torch.no_grad():
-        pred_from_tgt = norm.denormalize(dec(z_tgt).numpy())
-        pred_from_src = norm.denormalize(dec(z_src).numpy())
-    model.train(was_training)
-    mse = lambda a, b: float(np.mean((a - b) ** 2))
-    nmse = lambda a, b: float(np.mean(((a - b) / norm.std) ** 2))
-    # a baseline that ignores the latent: always predict the mean source state
-    mean_pred = np.broadcast_to(train.mean(0), test.shape)
-    return {"alignment_mse": mse(pred_from_tgt, test), "alignment_mse_normalized": nmse(pred_from_tgt, test),
-            "source_recon_mse": mse(pred_from_src, test),
-            "source_recon_mse_normalized": nmse(pred_from_src, test),
-            "mean_predictor_mse": mse(mean_pred, test),
-            "per_component_mse": np.mean((pred_from_tgt - test) ** 2, axis=0).tolist(),
-            "latent_pair_distance": float(np.mean(np.linalg.norm(z_tgt.numpy() - z_src.numpy(), axis=1))),
-            "latent_random_pair_distance": float(np.mean(np.linalg.norm(
-                z_tgt.numpy() - z_src.numpy()[rng.permutation(len(z_src))], axis=1))),
-            "train_states": int(n_train), "test_states": int(len(test)), "decoder_steps": steps,
-            "seconds": time.time() - t0}
-
-
-def action_transfer(model, normalizers, setting: str, source_states: np.ndarray,
-                    source_actions: np.ndarray, task: int) -> dict:
-    """Action errors of an adapted :class:`xrobot.align.LatentPolicyModel` on ``task`` (see the
-    module docstring); all MSEs in the env's action units ([-1, 1] per component).
-
-    Returns ``source_action_mse`` (source domain, its own expert actions), ``zero_shot_action_mse``
-    (target domain, corresponding states and actions), ``cross_decoded_action_mse`` (the target
-    decoder on the source state's latent action), ``zero_action_mse`` (the do-nothing
-    baseline, ``mean ||a_y||^2``), ``latent_action_gap`` (``mean ||a_z(s_x) - a_z(s_y)||^2``)
-    beside ``latent_action_power`` (``mean ||a_z(s_x)||^2``), and ``states``.
-    """
-    import torch
-
-    s = get_setting(setting)
-    states = np.asarray(source_states, dtype=np.float32)
-    actions = np.asarray(source_actions, dtype=np.float32)
-    tgt_states = s.corresponding_target_obs(states).astype(np.float32)
-    tgt_actions = s.corresponding_target_action(actions).astype(np.float32)
-    was_training = model.training
-    model.eval()
-    as_tensor = lambda x, d: torch.from_numpy(np.ascontiguousarray(normalizers[d].normalize(x))).to(model.device)
-    with torch.no_grad():
-        x_src, x_tgt = as_tensor(states, SOURCE), as_tensor(tgt_states, TARGET)
-        az_src = model.policy(model.encode(x_src, SOURCE), task)
-        az_tgt = model.policy(model.encode(x_tgt, TARGET), task)
-        decoded = {"source": (model.decode(az_src, SOURCE, x_src), actions),
-                   "zero_shot": (model.decode(az_tgt, TARGET, x_tgt), tgt_actions),
-                   "cross_decoded": (model.decode(az_src, TARGET, x_tgt), tgt_actions)}
-        out = {f"{k}_action_mse": float(np.mean((a.cpu().numpy() - want) ** 2))
-               for k, (a, want) in decoded.items()}
-        out["latent_action_gap"] = float((az_src - az_tgt).pow(2).sum(-1).mean())
-        out["latent_action_power"] = float(az_src.pow(2).sum(-1).mean())
-    model.train(was_training)
-    out["zero_action_mse"] = float(np.mean(tgt_actions ** 2))
-    out["states"] = int(len(states))
-    return out
-
-
-def latent_picture(models: list[tuple[str, object]], normalizers, setting: str, source_states: np.ndarray,
-                   target_states: np.ndarray, points: int = 200, lines: int = 20, seed: int = 0,
-                   method: str = "tsne") -> tuple[str, dict]:
-    """SVG of latent states of both domains, one panel per (title, model).
-
-    With a known correspondence (O, OA) the target points are the counterparts of the sampled
-    source states and ``lines`` pairs are joined (Fig. 4 / 7); otherwise both domains' states are
-    sampled from their own data and no lines are drawn (as for Maze-MR in Fig. 7)."""
-    from maze.analysis import embed, svg_scatter
-
-    s = get_setting(setting)
-    rng = np.random.default_rng(seed)
-    src = np.asarray(source_states, np.float32)[rng.choice(len(source_states), points, replace=False)]
-    if s.correspondence:
-        tgt = s.corresponding_target_obs(src).astype(np.float32)
-        pairs = [(i, points + i) for i in rng.choice(points, min(lines, points), replace=False)]
-    else:
-        tgt = np.asarray(target_states, np.float32)[rng.choice(len(target_states), points, replace=False)]
-        pairs = []
-    panels, info = [], {"points_per_domain": points, "lines": len(pairs), "embedding": method, "panels": []}
-    for title, model in models:
-        z = np.concatenate([_encode(model, src, normalizers[SOURCE], SOURCE),
-                            _encode(model, tgt, normalizers[TARGET], TARGET)])
-        y = embed(z, method, seed)
-        panels.append({"title": title, "pairs": pairs,
-                       "groups": [(f"source ({s.source})", "#1f77b4", y[:points]),
-                                  (f"target ({s.target})", "#d62728", y[points:])]})
-        entry = {"title": title}
-        if pairs:
-            d_pair = np.mean([np.linalg.norm(y[i] - y[j]) for i, j in pairs])
-            d_any = np.mean(np.linalg.norm(y[:points] - y[points:][rng.permutation(points)], axis=1))
-            entry["embedded_pair_over_random_distance"] = float(d_pair / d_any)
-        info["panels"].append(entry)
-    return svg_scatter(panels), info
 
 
 # ---- the run ---------------------------------------------------------------------------------------

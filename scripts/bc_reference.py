@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             return out.numpy().reshape(np.shape(state)[:-1] + (-1,))
 
     if a.maze is not None:
-        from maze.transfer import evaluate_policy_on
+        from maze.evaluate import evaluate_policy_on
 
         res = evaluate_policy_on(act, a.maze, a.robot, a.task, a.episodes, seed=a.seed, video=0,
                                  progress=True)

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from maze.envs import DEFAULT_TARGET_GOALS  # noqa: E402
 from maze.settings import get_setting  # noqa: E402
-from maze.transfer import diagnose_maze_run  # noqa: E402
+from maze.diagnostics import diagnose_maze_run  # noqa: E402
 
 # Paper Table 2 (success rates; nine seeds x three goals) and Table 1 (alignment MSE), for reference.
 PAPER_T2 = {  # (setting, maze): {method: (mean, std)}

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from maze.cli import main as maze_main
-from maze.transfer import (MazeTransferConfig, action_transfer, diagnose_maze_run, evaluate_maze_run,
-                           run_maze_transfer)
+from maze.diagnostics import action_transfer, diagnose_maze_run
+from maze.evaluate import evaluate_maze_run
+from maze.transfer import MazeTransferConfig, run_maze_transfer
 from xrobot.errors import XRobotError
 
 

@@ -1,0 +1,150 @@
+"""Zero-shot evaluation on a maze domain: batched rollouts of a policy to a goal, with video.
+
+:func:`evaluate_policy_on` rolls any ``act(obs) -> action`` out (the transfer run, the BC
+reference, a reloaded checkpoint); :func:`evaluate_maze_run` re-evaluates a run from its directory
+alone (``xrobot maze evaluate``). Episode seeds come from :func:`eval_seed`, apart from the demo
+seeds, so no evaluation start is a training start.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from maze.envs import MazeDomainEnv, cell_of, parse_goal
+from maze.settings import TARGET
+from xrobot.errors import XRobotError, bad_choice
+from xrobot.report import RunDir
+
+__all__ = ["eval_seed", "evaluate_policy_on", "evaluate_maze_run"]
+
+
+def eval_seed(seed: int, domain: str, goal: int, index: int) -> int:
+    """Evaluation episode seed; spawn key 1 keeps it apart from the demo seeds (maze.collect)."""
+    import zlib
+
+    return int(np.random.SeedSequence([seed, zlib.crc32(domain.encode()), goal, index],
+                                      spawn_key=(1,)).generate_state(1)[0])
+
+
+def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, seed: int = 0,
+                       video: int | None = 0, video_dir: str | Path | None = None, label: str = "",
+                       progress: bool = False, image_size: int = 192, frame_skip: int = 2,
+                       batch: int = 12) -> dict:
+    """Roll ``act(obs [N, n]) -> actions [N, a]`` out on ``domain`` for ``episodes`` random starts
+    to ``goal``.
+
+    Episodes run ``batch`` at a time in lockstep, one env each, and an env that finishes starts the
+    next episode at once, so the policy is called once per step on a batch (one episode at a time
+    spends ~3 ms per step in the network's Python overhead alone; an env costs ~0.1 s to build, so
+    the pool is not one env per episode). Each episode's outcome depends only on its seed (reset
+    calls ``mj_resetData``), not on which env or batch ran it.
+
+    Returns the robot case's evaluation dict (success_rate, episodes with index/seed/success/
+    length/video, seconds); ``num_unstable`` is 0 (the maze has no physics failures)."""
+    from tqdm import tqdm
+
+    n_video = episodes if video is None else min(video, episodes)
+    render = n_video > 0 and video_dir is not None
+    n_video = n_video if render else 0
+    t0 = time.time()
+    pool = max(1, min(episodes, max(batch, n_video)))
+    envs = [MazeDomainEnv(maze, domain, render=i < n_video, image_size=image_size) for i in range(pool)]
+    seeds = [eval_seed(seed, domain, goal, i) for i in range(episodes)]
+    success = np.zeros(episodes, bool)
+    length = np.zeros(episodes, int)
+    frames: dict[int, list] = {i: [] for i in range(n_video)}
+    start_cells: dict[int, list] = {}
+    running: dict[int, int] = {}  # env slot -> episode index
+    obs = np.zeros((pool, envs[0].domain.agent_def.obs_dim))
+    next_ep = 0
+
+    def start(slot: int) -> None:
+        nonlocal next_ep
+        if next_ep < episodes:
+            obs[slot] = envs[slot].reset(goal, seeds[next_ep])
+            start_cells[next_ep] = list(envs[slot].start_cell)
+            running[slot] = next_ep
+            next_ep += 1
+
+    for slot in range(pool):
+        start(slot)
+    bar = tqdm(total=episodes, desc=f"evaluate {maze}/{domain} goal {goal}", unit="ep",
+               disable=not progress, file=sys.stderr)
+    while running:
+        slots = sorted(running)
+        for slot in slots:
+            ep = running[slot]
+            if ep in frames and envs[slot].t % frame_skip == 0:
+                frames[ep].append(envs[slot].render_frame())
+        actions = np.asarray(act(obs[slots]), dtype=np.float64).reshape(len(slots), -1)
+        for slot, a in zip(slots, actions):
+            ep = running[slot]
+            obs[slot], success[ep], done = envs[slot].step(a)
+            length[ep] = envs[slot].t
+            if done:
+                if ep in frames:
+                    frames[ep].append(envs[slot].render_frame())
+                del running[slot]
+                bar.update(1)
+                bar.set_postfix(success=f"{success[:next_ep].mean():.2f}")
+                start(slot)
+    bar.close()
+    for env in envs:
+        env.close()
+    eps = []
+    for i in range(episodes):
+        ep = {"index": i, "seed": seeds[i], "start_cell": start_cells[i], "success": bool(success[i]),
+              "unstable": False, "length": int(length[i]), "video": None}
+        if i in frames:
+            from xrobot.video import caption, write_mp4
+
+            verdict = "SUCCESS" if success[i] else "fail"
+            color = (80, 255, 80) if success[i] else (255, 90, 90)
+            text = f"{label}{domain} goal {goal} ep {i}"
+            n = len(frames[i])
+            marked = [caption(f, f"{text} {verdict}" if j >= n - 8 else text,
+                              color if j >= n - 8 else (255, 255, 255)) for j, f in enumerate(frames[i])]
+            ep["video"] = str(write_mp4(Path(video_dir) / f"{maze}_{domain}_goal{goal}_ep{i:03d}.mp4",
+                                        marked, fps=min(25.0, 1.0 / (envs[0].dt * frame_skip))))
+        eps.append(ep)
+    rate = float(success.mean())
+    return {"robot": domain, "domain": domain, "maze": maze, "task_id": goal, "goal_cell": list(cell_of(maze, goal)),
+            "success_rate": rate, "success_rate_all": rate, "num_episodes": episodes, "num_unstable": 0,
+            "mean_length": float(length.mean()), "seconds": time.time() - t0, "episodes": eps}
+
+
+def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goal=None,
+                      episodes: int = 50, video: int | None = 0, seed: int = 0,
+                      progress: bool = True, write: bool = True, device: str = "cpu") -> dict:
+    """Evaluate a maze run's checkpoint on ``domain`` (default its target) and ``goal`` (default
+    its target goal) from the run directory alone."""
+    from xrobot.baselines import load_policy
+
+    run = RunDir(run_dir)
+    if not run.checkpoint.exists():
+        status = run.read_status().get("state", "no status.json")
+        raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
+    policy = load_policy(run.checkpoint, device=device)
+    meta = policy.meta
+    if meta.get("kind") != "maze":
+        raise XRobotError(f"{str(run.path)!r} is not a maze run (use `xrobot evaluate`)")
+    domain = domain or meta["target"]
+    if domain not in meta["domains"]:
+        raise bad_choice("domain for this run", domain, list(meta["domains"]))
+    goal = meta["target_goal"] if goal is None else parse_goal(meta["maze"], goal)
+    d = meta["domains"][domain]
+    vdir = (run.videos if not write else run.path / "evaluations" / f"{domain}_goal{goal}_seed{seed}")
+    label = f"{meta['setting']} {meta['method']} " if d == TARGET else f"{meta['setting']} source "
+    result = evaluate_policy_on(lambda o: policy.act(o, domain=d, task=goal), meta["maze"], domain, goal,
+                                episodes, seed, video, vdir, label=label, progress=progress)
+    if write:
+        out = run.path / "evaluations" / f"{domain}_goal{goal}_seed{seed}.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2))
+    return result
