@@ -174,14 +174,10 @@ def latent_picture(models: list[tuple[str, object]], normalizers, setting: str, 
 def diagnose_maze_run(run_dir: str | os.PathLike, write: bool = True) -> dict:
     """:func:`action_transfer` of a finished run, from its directory and its demo files (the
     source's target-goal demos it was adapted on); written to ``action_transfer.json`` there."""
-    from xrobot.baselines import load_policy
     from xrobot.data.dataset import load_demo_arrays
 
     run = RunDir(run_dir)
-    if not run.checkpoint.exists():
-        status = run.read_status().get("state", "no status.json")
-        raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
-    policy = load_policy(run.checkpoint)
+    policy = run.load_policy()
     meta = policy.meta
     if meta.get("kind") != "maze":
         raise XRobotError(f"{str(run.path)!r} is not a maze run")

@@ -8,7 +8,6 @@ seeds, so no evaluation start is a training start.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -124,13 +123,9 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
                       progress: bool = True, write: bool = True, device: str = "cpu") -> dict:
     """Evaluate a maze run's checkpoint on ``domain`` (default its target) and ``goal`` (default
     its target goal) from the run directory alone."""
-    from xrobot.baselines import load_policy
 
     run = RunDir(run_dir)
-    if not run.checkpoint.exists():
-        status = run.read_status().get("state", "no status.json")
-        raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
-    policy = load_policy(run.checkpoint, device=device)
+    policy = run.load_policy(device)
     meta = policy.meta
     if meta.get("kind") != "maze":
         raise XRobotError(f"{str(run.path)!r} is not a maze run (use `xrobot evaluate`)")
@@ -144,7 +139,5 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
     result = evaluate_policy_on(lambda o: policy.act(o, domain=d, task=goal), meta["maze"], domain, goal,
                                 episodes, seed, video, vdir, label=label, progress=progress)
     if write:
-        out = run.path / "evaluations" / f"{domain}_goal{goal}_seed{seed}.json"
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2))
+        run.write_evaluation(f"{domain}_goal{goal}_seed{seed}", result)
     return result

@@ -496,16 +496,12 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
                  progress: bool = True, write: bool = True, device: str = "cpu"):
     """Evaluate a run's checkpoint on ``robot`` (default: the target robot) and ``task``
     (default: the target task), from the run directory alone."""
-    from xrobot.baselines import load_policy
     from xrobot.envs.layout import StateLayout
     from xrobot.envs.lift import EnvSpec
     from xrobot.evaluate import EvalConfig, evaluate_policy
 
     run = RunDir(run_dir)
-    if not run.checkpoint.exists():
-        status = run.read_status().get("state", "no status.json")
-        raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
-    policy = load_policy(run.checkpoint, device=device)
+    policy = run.load_policy(device)
     meta = policy.meta
     robot = robot or meta["tgt"]
     if robot not in meta["domains"]:
@@ -524,7 +520,5 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
     result = evaluate_policy(act, spec, layout, EvalConfig(episodes=episodes, seed=seed, video=video,
                                                            progress=progress), vdir, label=label)
     if write:
-        out = run.path / "evaluations" / f"{robot}_task{task}_seed{seed}.json"
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result.to_dict(), indent=2))
+        run.write_evaluation(f"{robot}_task{task}_seed{seed}", result.to_dict())
     return result

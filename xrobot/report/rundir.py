@@ -45,6 +45,23 @@ class RunDir:
     def read_status(self) -> dict:
         return json.loads(self.status.read_text()) if self.status.exists() else {}
 
+    def load_policy(self, device: str = "cpu"):
+        """The run's ``checkpoint.pt`` as a policy (:func:`xrobot.baselines.load_policy`), refused
+        with the run's status when it has none (an interrupted or failed run)."""
+        from xrobot.baselines import load_policy
+
+        if not self.checkpoint.exists():
+            status = self.read_status().get("state", "no status.json")
+            raise XRobotError(f"{str(self.path)!r} has no checkpoint.pt (run status: {status})")
+        return load_policy(self.checkpoint, device=device)
+
+    def write_evaluation(self, name: str, result: dict) -> Path:
+        """``evaluations/<name>.json``: a re-evaluation's result, beside its videos."""
+        out = self.path / "evaluations" / f"{name}.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2, default=_json_default))
+        return out
+
     def unfinished_alignment(self, align_cfg, alignment: dict, announce: bool = False):
         """For a rerun into this directory: if it holds an unfinished run (interrupted, killed, or
         failed after alignment), its finished alignment to continue from (``aligned.pt``, loaded),
