@@ -1,7 +1,7 @@
 """``xrobot maze transfer``: align on proxy goals, adapt on the source's target goal, evaluate
 zero-shot on the target domain, score the alignment, report.
 
-The run directory has the robot case's shape (:class:`xrobot.transfer.RunDir`)::
+The run directory has the robot case's shape (:class:`xrobot.report.RunDir`)::
 
     config.json      the resolved MazeTransferConfig and AlignConfig
     status.json      "running" / "complete" / "interrupted" / "failed", with the phases done
