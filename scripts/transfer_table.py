@@ -138,6 +138,30 @@ def finished_cell(variant: str, seed: int, task: int, args: dict) -> dict | None
     return None
 
 
+def outcome_table(variants: list[str], results: dict[tuple, dict]) -> list[str]:
+    """Markdown lines: how each variant's zero-shot episodes ended (``xrobot.evaluate.OUTCOMES``),
+    as fractions of its episodes over all its cells; cells evaluated before the outcome measures
+    existed are left out and counted. No lines when no cell has them."""
+    from xrobot.evaluate import OUTCOMES
+
+    lines = []
+    for v in variants:
+        mine = [m["evaluation"] for (vv, _, _), m in results.items() if vv == v]
+        have = [ev["outcomes"] for ev in mine if "outcomes" in ev]
+        if have:
+            total = {o: sum(h[o] for h in have) for o in OUTCOMES}
+            n = sum(total.values())
+            lines.append(f"| {v} | " + " | ".join(f"{total[o] / n:.2f}" for o in OUTCOMES) +
+                         f" | {n} | {len(mine) - len(have)} |")
+    if not lines:
+        return []
+    return ["", "How the zero-shot episodes ended (fraction of a variant's episodes over its cells; "
+                "missed: the gripper never reached the cube, no_grasp: reached, never held it, "
+                "not_lifted: held, not lifted to the success height):", "",
+            "| variant | " + " | ".join(OUTCOMES) + " | episodes | cells without the measures |",
+            "|---|" + "---|" * (len(OUTCOMES) + 2), *lines]
+
+
 def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
     import torch
 
@@ -218,17 +242,21 @@ def main() -> None:
                     print(f"[{i}/{len(todo)}] {cell} FAILED: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
     wall = time.time() - t0
 
+    from xrobot.evaluate import OUTCOMES
+
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     with open(out / "cells.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["variant", "seed", "target_task", "success_rate", "num_unstable", "source_success_rate",
-                    "align_s", "adapt_s"])
+                    "align_s", "adapt_s", *OUTCOMES])
         for (v, s, k), m in sorted(results.items()):
             ph = m["phases"]
+            outcomes = m["evaluation"].get("outcomes", {})  # blank for cells evaluated before they existed
             w.writerow([v, s, k, m["success_rate"], m["evaluation"]["num_unstable"], m.get("source_success_rate", ""),
-                        round(ph["align"]["seconds"], 1), round(ph["adapt"]["seconds"], 1)])
+                        round(ph["align"]["seconds"], 1), round(ph["adapt"]["seconds"], 1),
+                        *(outcomes.get(o, "") for o in OUTCOMES)])
     lines = [f"Sawyer -> UR5e zero-shot success ({len(seeds)} seeds x target tasks {tasks}, "
              f"{a.demos} demos/task, {a.episodes} episodes/cell; " +
              ("tabulated from finished cells)" if a.report_only else f"wall {wall / 60:.1f} min)"), "",
@@ -250,7 +278,7 @@ def main() -> None:
         lines.append(f"| {v} | {np.mean(srs):.2f} +- {np.std(srs):.2f} | {len(srs)} | {per} | {unstable} "
                      f"| {src_txt} | {align_s:.0f} | {ptxt} |")
         rows.append((v, srs))
-    text = "\n".join(lines)
+    text = "\n".join(lines + outcome_table(a.variants, results))
     (out / "table.md").write_text(text + "\n")
     print(text)
 

@@ -83,13 +83,26 @@ def test_report_only_tabulates_finished_cells_and_runs_nothing(tmp_path, monkeyp
     running = table.cell_dir("ours-s:lam=0", 1, 4, args)
     running.mkdir(parents=True)
     (running / "status.json").write_text(json.dumps({"state": "running"}))
+    measured = table.cell_dir("ours-s:lam=0", 2, 4, args)  # evaluated with the outcome measures
+    measured.mkdir(parents=True)
+    (measured / "status.json").write_text(json.dumps({"state": "complete"}))
+    _write_cell_config(measured, TransferConfig(method="ours-s", lam=0, seed=2, target_task=4, source_episodes=20))
+    outcomes = {"success": 1, "missed": 2, "no_grasp": 1, "not_lifted": 0, "unstable": 0}
+    (measured / "metrics.json").write_text(json.dumps({
+        "success_rate": 0.25, "evaluation": {"num_unstable": 0, "outcomes": outcomes},
+        "phases": {"align": {"seconds": 10.0}, "adapt": {"seconds": 1.0}}}))
     monkeypatch.setattr(table, "run_cell", lambda *a: (_ for _ in ()).throw(AssertionError("ran a cell")))
     monkeypatch.setattr(sys, "argv", ["transfer_table.py", "--report-only", "--variants", "ours-s:lam=0",
-                                      "--seeds", "0,1", "--target-tasks", "4", "--out", str(tmp_path)])
+                                      "--seeds", "0-2", "--target-tasks", "4", "--out", str(tmp_path)])
     table.main()
     text = (tmp_path / "table.md").read_text()
-    assert "| ours-s:lam=0 | 0.50 +- 0.00 | 1 | 0/4: 0.50 | 0 | 1.00 +- 0.00 | 10 |" in text
+    assert "| ours-s:lam=0 | 0.38 +- 0.12 | 2 | 0/4: 0.50 2/4: 0.25 | 0 | 1.00 +- 0.00 | 10 |" in text
     assert "tabulated from finished cells" in text
+    # how the episodes ended: the one measured cell's 4 episodes; the older cell left out, counted
+    assert "| ours-s:lam=0 | 0.25 | 0.50 | 0.25 | 0.00 | 0.00 | 4 | 1 |" in text
+    cells = (tmp_path / "cells.csv").read_text().splitlines()
+    assert cells[0].endswith("success,missed,no_grasp,not_lifted,unstable")
+    assert cells[1].endswith(",,,,") and cells[2].endswith(",1,2,1,0,0")
 
 
 def _write_cell_config(run_dir: Path, cfg: TransferConfig) -> None:

@@ -36,8 +36,12 @@ def test_run_directory_is_complete(tiny_run):
     assert {"data", "align", "adapt", "evaluate"} <= set(saved["phases"])
     videos = [e["video"] for e in ev["episodes"] if e["video"]]
     assert len(videos) == 1 and videos[0].endswith(".mp4")
+    # every episode says how far it got; the counts add up and show in the report
+    assert sum(ev["outcomes"].values()) == ev["num_episodes"]
+    assert all(ev["outcomes"][e["outcome"]] >= 1 for e in ev["episodes"])
     html = run.report.read_text()
     assert "<video" in html and "<svg" in html and "zero-shot success rate" in html
+    assert "zero-shot outcomes" in html
 
 
 def test_target_robot_never_gets_target_task_demos(tiny_run):

@@ -143,13 +143,14 @@ def _add_evaluate(sub) -> None:
 
 
 def _cmd_evaluate(args) -> int:
-    from xrobot.transfer import evaluate_run
+    from xrobot.transfer import evaluate_run, outcome_text
 
     res = evaluate_run(args.run_dir, robot=args.robot, task=args.task, episodes=args.episodes,
                        video=0 if args.no_video else args.video, seed=args.seed,
                        progress=not args.no_progress)
     print(f"{res.robot} task {res.task_id}: success rate {res.success_rate:.3f} over "
-          f"{len(res.stable)} stable episodes ({res.num_unstable} unstable) in {res.seconds:.1f} s")
+          f"{len(res.stable)} stable episodes ({res.num_unstable} unstable) in {res.seconds:.1f} s; "
+          f"episodes: {outcome_text(res.outcomes)}")
     return 0
 
 

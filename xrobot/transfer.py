@@ -464,10 +464,14 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
         rows.append(("zero-shot success rate", f"{ev['success_rate']:.3f} "
                      f"({sum(e['success'] for e in ev['episodes'])}/{ev['num_episodes'] - ev['num_unstable']} stable episodes)"))
         rows.append(("unstable episodes", ev["num_unstable"]))
+        if "outcomes" in ev:  # runs evaluated before the outcome measures existed lack them
+            rows.append(("zero-shot outcomes", outcome_text(ev["outcomes"])))
     if "source_success_rate" in metrics:
         se = metrics["source_evaluation"]
         rows.append((f"success on the source robot ({cfg.get('src')})",
                      f"{se['success_rate']:.3f} ({se['num_episodes']} episodes, {se['num_unstable']} unstable)"))
+        if "outcomes" in se:
+            rows.append(("source outcomes", outcome_text(se["outcomes"])))
     al = ph.get("align", {}).get("history", {})
     if "reused_from" in ph.get("align", {}):
         a = ph["align"]
@@ -485,6 +489,12 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
     if metrics.get("incomplete"):
         rows.append(("status", "INCOMPLETE (interrupted)"))
     return rows
+
+
+def outcome_text(outcomes: dict[str, int]) -> str:
+    """``"17 success, 3 missed, 8 no_grasp"``: the non-zero counts of an evaluation's outcomes
+    (:data:`xrobot.evaluate.OUTCOMES`), in their order."""
+    return ", ".join(f"{n} {name}" for name, n in outcomes.items() if n) or "none"
 
 
 def summary_text(metrics: dict) -> str:

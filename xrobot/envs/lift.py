@@ -233,6 +233,11 @@ def register():
         def cube_pos(self) -> np.ndarray:
             return np.array(self.sim.data.body_xpos[self.cube_body_id])
 
+        def grasping(self) -> bool:
+            """robosuite's own grasp test (the one its Lift reward uses): both finger pads touch
+            the cube."""
+            return bool(self._check_grasp(gripper=self.robots[0].gripper, object_geoms=self.cube))
+
         def render_frame(self) -> np.ndarray:
             """An RGB frame (H, W, 3 uint8) from the video camera; needs ``render=True``."""
             size = self._xrobot_image_size

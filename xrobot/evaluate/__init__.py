@@ -1,5 +1,7 @@
-"""Rollouts of trained policies on a robot, success rates and off-screen video."""
+"""Rollouts of trained policies on a robot, success rates, how far failed episodes got, and
+off-screen video."""
 
-from xrobot.evaluate.rollout import EpisodeResult, EvalConfig, EvalResult, eval_seed, evaluate_policy
+from xrobot.evaluate.rollout import (OUTCOMES, REACH_RADIUS, EpisodeResult, EvalConfig, EvalResult, eval_seed,
+                                     evaluate_policy)
 
-__all__ = ["EpisodeResult", "EvalConfig", "EvalResult", "eval_seed", "evaluate_policy"]
+__all__ = ["EpisodeResult", "EvalConfig", "EvalResult", "eval_seed", "evaluate_policy", "OUTCOMES", "REACH_RADIUS"]

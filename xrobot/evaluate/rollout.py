@@ -6,6 +6,14 @@ steps at 20 Hz for OSC, about twice the expert's episode length). Episodes in wh
 the state for instability are reported as ``unstable`` and left out of the success rate (they are
 counted, and ``success_rate_all`` counts them as failures).
 
+Every episode also records how far it got, so a failed transfer says *where* it fails:
+``closest_approach`` (m, grip site to cube centre), ``grasped`` (robosuite's own grasp test, both
+finger pads on the cube, at any step) and ``max_cube_height`` (m, the cube centre's highest point
+above the table top over the steps; it rests at ~0.02, success is robosuite's 0.04), and the
+``outcome`` they imply (:data:`OUTCOMES`): ``success``; ``missed`` (the grip site never came within
+:data:`REACH_RADIUS` of the cube centre); ``no_grasp`` (it did, the fingers never held the cube);
+``not_lifted`` (held, never lifted to the success height: dropped or too slow); ``unstable``.
+
 Video: software EGL costs ~80 ms per 256x256 frame on this CPU, so by default frames are 192x192
 (~45 ms) and every second control step is drawn (10 fps of a 20 Hz episode), about 1.5 s of
 rendering per episode on top of ~0.5 s of simulation.
@@ -25,7 +33,15 @@ from xrobot.envs.layout import StateLayout
 from xrobot.envs.lift import EnvSpec, make_env
 from xrobot.errors import XRobotError
 
-__all__ = ["EvalConfig", "EpisodeResult", "EvalResult", "evaluate_policy", "eval_seed"]
+__all__ = ["EvalConfig", "EpisodeResult", "EvalResult", "evaluate_policy", "eval_seed", "OUTCOMES",
+           "REACH_RADIUS"]
+
+#: Grip site to cube centre (m) within which the gripper has reached the cube: the cube's half
+#: width (robosuite's Lift samples 2.0-2.2 cm). The scripted experts grasp at 1-6 mm.
+REACH_RADIUS = 0.02
+
+#: How an episode ended, in the order it is decided (see the module docstring).
+OUTCOMES = ("success", "missed", "no_grasp", "not_lifted", "unstable")
 
 PolicyFn = Callable[[np.ndarray], np.ndarray]  # flat state [S] -> action [A]
 
@@ -67,6 +83,27 @@ class EpisodeResult:
     unstable: bool
     length: int
     video: str | None = None
+    closest_approach: float = float("nan")
+    """Smallest grip-site to cube-centre distance (m) over the episode."""
+    grasped: bool = False
+    """robosuite's grasp test held at some step."""
+    max_cube_height: float = float("nan")
+    """Highest cube centre above the table top over the steps (m): ~0.02 at rest (the cube is
+    dropped from 0.03 at reset, so the reset pose is not counted), 0.04 is robosuite's success."""
+
+    @property
+    def outcome(self) -> str:
+        """One of :data:`OUTCOMES`."""
+        if self.unstable:
+            return "unstable"
+        if self.success:
+            return "success"
+        if not self.closest_approach <= REACH_RADIUS:  # nan (not measured) counts as missed
+            return "missed"
+        return "not_lifted" if self.grasped else "no_grasp"
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "outcome": self.outcome}
 
 
 @dataclass
@@ -94,11 +131,16 @@ class EvalResult:
     def num_unstable(self) -> int:
         return sum(e.unstable for e in self.episodes)
 
+    @property
+    def outcomes(self) -> dict[str, int]:
+        """Episodes per :data:`OUTCOMES` entry."""
+        return {o: sum(e.outcome == o for e in self.episodes) for o in OUTCOMES}
+
     def to_dict(self) -> dict:
         return {"robot": self.robot, "task_id": self.task_id, "success_rate": self.success_rate,
                 "success_rate_all": self.success_rate_all, "num_episodes": len(self.episodes),
-                "num_unstable": self.num_unstable, "seconds": self.seconds,
-                "episodes": [asdict(e) for e in self.episodes]}
+                "num_unstable": self.num_unstable, "outcomes": self.outcomes, "seconds": self.seconds,
+                "episodes": [e.to_dict() for e in self.episodes]}
 
 
 def eval_seed(seed: int, task_id: int, index: int) -> int:
@@ -131,18 +173,23 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
                               f"{layout.sizes}; was the policy trained for another robot?")
         record = render and i < n_video
         frames, success, steps = [], False, 0
+        closest, grasped, height = np.linalg.norm(env.eef_pos() - env.cube_pos()), False, -np.inf
         for t in range(spec.horizon):
             if record and t % cfg.frame_skip == 0:
                 frames.append(env.render_frame())
             action = np.asarray(policy(layout.flatten(obs)), dtype=np.float64)
             obs, _, _, info = env.step(np.clip(action, -1.0, 1.0))
             steps = t + 1
+            closest = min(closest, float(np.linalg.norm(env.eef_pos() - env.cube_pos())))
+            grasped = grasped or env.grasping()
+            height = max(height, float(env.cube_pos()[2] - env.table_offset[2]))
             if info["unstable"]:
                 break
             if info["success"]:
                 success = True
                 break
-        ep = EpisodeResult(i, seed, success and not env.unstable, env.unstable, steps)
+        ep = EpisodeResult(i, seed, success and not env.unstable, env.unstable, steps,
+                           closest_approach=float(closest), grasped=grasped, max_cube_height=height)
         if record:
             from xrobot.video import caption, write_mp4
 
