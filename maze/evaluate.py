@@ -123,6 +123,7 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
                       progress: bool = True, write: bool = True, device: str = "cpu") -> dict:
     """Evaluate a maze run's checkpoint on ``domain`` (default its target) and ``goal`` (default
     its target goal) from the run directory alone."""
+    from xrobot.align.runtime import torch_threads
 
     run = RunDir(run_dir)
     policy = run.load_policy(device)
@@ -136,8 +137,9 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
     d = meta["domains"][domain]
     vdir = (run.videos if not write else run.path / "evaluations" / f"{domain}_goal{goal}_seed{seed}")
     label = f"{meta['setting']} {meta['method']} " if d == TARGET else f"{meta['setting']} source "
-    result = evaluate_policy_on(lambda o: policy.act(o, domain=d, task=goal), meta["maze"], domain, goal,
-                                episodes, seed, video, vdir, label=label, progress=progress)
+    with torch_threads(1):  # a batch of a few states per simulator step
+        result = evaluate_policy_on(lambda o: policy.act(o, domain=d, task=goal), meta["maze"], domain, goal,
+                                    episodes, seed, video, vdir, label=label, progress=progress)
     if write:
         run.write_evaluation(f"{domain}_goal{goal}_seed{seed}", result)
     return result

@@ -257,16 +257,11 @@ def _load_domains(cfg: MazeTransferConfig, paths: dict[str, Path]):
 # ---- the run ---------------------------------------------------------------------------------------
 def run_maze_transfer(cfg: MazeTransferConfig) -> dict:
     """One maze transfer end to end; returns the metrics written to ``metrics.json``."""
-    import torch
+    from xrobot.align.runtime import torch_threads
 
     cfg.validate()
-    threads = torch.get_num_threads()
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
-    try:
+    with torch_threads(cfg.threads):
         return _run(cfg)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _run(cfg: MazeTransferConfig) -> dict:

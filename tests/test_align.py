@@ -620,3 +620,17 @@ def test_resuming_with_other_options_or_data_is_refused(tmp_path):
     state.write_bytes(b"not a torch file")
     with pytest.raises(XRobotError, match="not a readable alignment state.*delete it"):
         align(LatentPolicyModel([4, 5], [2, 3], 4, cfg), domains, cfg, state_file=state)
+
+
+def test_torch_threads_sets_and_restores_the_thread_count():
+    from xrobot.align.runtime import torch_threads
+
+    before = torch.get_num_threads()
+    with torch_threads(1):
+        assert torch.get_num_threads() == 1
+    with pytest.raises(RuntimeError):
+        with torch_threads(1):
+            raise RuntimeError  # restored on the way out of a failure too
+    assert torch.get_num_threads() == before
+    with torch_threads(None):
+        assert torch.get_num_threads() == before

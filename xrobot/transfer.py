@@ -506,6 +506,7 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
                  progress: bool = True, write: bool = True, device: str = "cpu"):
     """Evaluate a run's checkpoint on ``robot`` (default: the target robot) and ``task``
     (default: the target task), from the run directory alone."""
+    from xrobot.align.runtime import torch_threads
     from xrobot.envs.layout import StateLayout
     from xrobot.envs.lift import EnvSpec
     from xrobot.evaluate import EvalConfig, evaluate_policy
@@ -527,8 +528,9 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
     act = lambda state: policy.act(state, domain=domain, task=task)
     label = "zero-shot " if robot == meta["tgt"] else ""
     vdir = run.videos if write is False else run.path / "evaluations" / f"{robot}_task{task}_seed{seed}"
-    result = evaluate_policy(act, spec, layout, EvalConfig(episodes=episodes, seed=seed, video=video,
-                                                           progress=progress), vdir, label=label)
+    with torch_threads(1):  # one state per simulator step
+        result = evaluate_policy(act, spec, layout, EvalConfig(episodes=episodes, seed=seed, video=video,
+                                                               progress=progress), vdir, label=label)
     if write:
         run.write_evaluation(f"{robot}_task{task}_seed{seed}", result.to_dict())
     return result

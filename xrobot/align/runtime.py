@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import random
+from typing import Iterator
 
 import numpy as np
 import torch
 
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["seed_everything", "resolve_device"]
+__all__ = ["seed_everything", "resolve_device", "torch_threads"]
 
 
 def seed_everything(seed: int) -> None:
@@ -42,3 +44,17 @@ def resolve_device(device: str | torch.device = "auto") -> torch.device:
                               f"use 'cpu' or 'auto'")
         return torch.device(device)
     raise bad_choice("device", device, ("auto", "cpu", "cuda"))
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """torch's CPU thread count set to ``n`` inside the block (None or 0: left as it is), restored
+    after. Rollouts call the policy on one state (or a small batch) per simulator step: there more
+    threads only spin against the simulator and, on a shared CPU, against the other jobs."""
+    before = torch.get_num_threads()
+    if n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
