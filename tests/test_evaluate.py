@@ -18,8 +18,10 @@ def episode(**kw) -> EpisodeResult:
 def test_outcome_is_decided_in_order():
     assert episode(unstable=True, success=False, grasped=True).outcome == "unstable"
     assert episode(success=True, closest_approach=0.001, grasped=True, max_cube_height=0.05).outcome == "success"
-    assert episode(closest_approach=REACH_RADIUS + 1e-6, grasped=True).outcome == "missed"
+    assert episode(closest_approach=REACH_RADIUS + 1e-6).outcome == "missed"
     assert episode(closest_approach=REACH_RADIUS).outcome == "no_grasp"
+    assert episode(closest_approach=0.04, touched=True).outcome == "no_grasp"  # held high on the cube
+    assert episode(closest_approach=0.04, touched=True, grasped=True).outcome == "not_lifted"
     assert episode(closest_approach=0.004, grasped=True, max_cube_height=0.03).outcome == "not_lifted"
     assert episode(closest_approach=math.nan).outcome == "missed"  # not measured
 
@@ -83,7 +85,7 @@ def test_episode_measures_tell_where_an_expert_with_a_part_missing_fails(monkeyp
         return evaluate_policy(_expert_policy(monkeypatch, change), spec, layout, cfg).episodes[0]
 
     whole = run(lambda expert, a: a)
-    assert whole.outcome == "success" and whole.grasped and whole.closest_approach < 0.01
+    assert whole.outcome == "success" and whole.touched and whole.grasped and whole.closest_approach < 0.01
     assert whole.max_cube_height > 0.04  # robosuite's success: the cube's centre 4 cm above the table
     never_closes = run(_open_gripper)
     assert never_closes.outcome == "no_grasp" and never_closes.closest_approach < REACH_RADIUS
@@ -92,4 +94,4 @@ def test_episode_measures_tell_where_an_expert_with_a_part_missing_fails(monkeyp
     assert holds_still.outcome == "not_lifted" and holds_still.grasped and holds_still.max_cube_height < 0.03
     stays_put = evaluate_policy(lambda state: np.zeros(4), spec, layout, cfg).episodes[0]
     assert stays_put.outcome == "missed" and stays_put.closest_approach > REACH_RADIUS
-    assert not stays_put.grasped and abs(stays_put.max_cube_height - 0.02) < 3e-3  # at rest
+    assert not (stays_put.touched or stays_put.grasped) and abs(stays_put.max_cube_height - 0.02) < 3e-3  # at rest

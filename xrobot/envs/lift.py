@@ -233,6 +233,11 @@ def register():
         def cube_pos(self) -> np.ndarray:
             return np.array(self.sim.data.body_xpos[self.cube_body_id])
 
+        def touching(self) -> bool:
+            """Any of the gripper's contact geoms touches the cube."""
+            robot = self.robots[0]  # robosuite 1.5 keys a robot's grippers by arm
+            return bool(self.check_contact(robot.gripper[robot.arms[0]], self.cube))
+
         def grasping(self) -> bool:
             """robosuite's own grasp test (the one its Lift reward uses): both finger pads touch
             the cube."""

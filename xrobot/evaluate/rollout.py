@@ -7,12 +7,16 @@ the state for instability are reported as ``unstable`` and left out of the succe
 counted, and ``success_rate_all`` counts them as failures).
 
 Every episode also records how far it got, so a failed transfer says *where* it fails:
-``closest_approach`` (m, grip site to cube centre), ``grasped`` (robosuite's own grasp test, both
-finger pads on the cube, at any step) and ``max_cube_height`` (m, the cube centre's highest point
-above the table top over the steps; it rests at ~0.02, success is robosuite's 0.04), and the
-``outcome`` they imply (:data:`OUTCOMES`): ``success``; ``missed`` (the grip site never came within
-:data:`REACH_RADIUS` of the cube centre); ``no_grasp`` (it did, the fingers never held the cube);
-``not_lifted`` (held, never lifted to the success height: dropped or too slow); ``unstable``.
+``closest_approach`` (m, grip site to cube centre), ``touched`` (the gripper touched the cube),
+``grasped`` (robosuite's own grasp test, both finger pads on the cube) at any step, and
+``max_cube_height`` (m, the cube centre's highest point above the table top over the steps; it
+rests at ~0.02, success is robosuite's 0.04), and the ``outcome`` they imply (:data:`OUTCOMES`):
+``success``; ``missed`` (the gripper never touched the cube nor brought its grip site within
+:data:`REACH_RADIUS` of the cube centre); ``no_grasp`` (it reached the cube, the fingers never held
+it); ``not_lifted`` (held, never lifted to the success height: dropped or too slow); ``unstable``.
+Both reach tests count because the grip site sits differently on each hand: a UR5e policy can
+hold the cube by its top with the grip site 3-5 cm from the centre, and open fingers can straddle
+the cube without touching it.
 
 Video: software EGL costs ~80 ms per 256x256 frame on this CPU, so by default frames are 192x192
 (~45 ms) and every second control step is drawn (10 fps of a 20 Hz episode), about 1.5 s of
@@ -85,6 +89,8 @@ class EpisodeResult:
     video: str | None = None
     closest_approach: float = float("nan")
     """Smallest grip-site to cube-centre distance (m) over the episode."""
+    touched: bool = False
+    """The gripper touched the cube at some step."""
     grasped: bool = False
     """robosuite's grasp test held at some step."""
     max_cube_height: float = float("nan")
@@ -98,7 +104,7 @@ class EpisodeResult:
             return "unstable"
         if self.success:
             return "success"
-        if not self.closest_approach <= REACH_RADIUS:  # nan (not measured) counts as missed
+        if not (self.touched or self.closest_approach <= REACH_RADIUS):  # nan: not measured
             return "missed"
         return "not_lifted" if self.grasped else "no_grasp"
 
@@ -173,7 +179,8 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
                               f"{layout.sizes}; was the policy trained for another robot?")
         record = render and i < n_video
         frames, success, steps = [], False, 0
-        closest, grasped, height = np.linalg.norm(env.eef_pos() - env.cube_pos()), False, -np.inf
+        closest, touched, grasped = np.linalg.norm(env.eef_pos() - env.cube_pos()), False, False
+        height = -np.inf
         for t in range(spec.horizon):
             if record and t % cfg.frame_skip == 0:
                 frames.append(env.render_frame())
@@ -181,6 +188,7 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
             obs, _, _, info = env.step(np.clip(action, -1.0, 1.0))
             steps = t + 1
             closest = min(closest, float(np.linalg.norm(env.eef_pos() - env.cube_pos())))
+            touched = touched or env.touching()
             grasped = grasped or env.grasping()
             height = max(height, float(env.cube_pos()[2] - env.table_offset[2]))
             if info["unstable"]:
@@ -189,7 +197,8 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
                 success = True
                 break
         ep = EpisodeResult(i, seed, success and not env.unstable, env.unstable, steps,
-                           closest_approach=float(closest), grasped=grasped, max_cube_height=height)
+                           closest_approach=float(closest), touched=touched, grasped=grasped,
+                           max_cube_height=height)
         if record:
             from xrobot.video import caption, write_mp4
 
