@@ -259,3 +259,32 @@ def test_min_steps_per_epoch_reaches_both_phases_through_every_command(capsys):
     assert maze_main(["maze", "transfer", "--min-steps-per-epoch", "600", "--max-steps-per-epoch", "500",
                       "--no-progress"]) == 2
     assert "min_steps_per_epoch (600) must not exceed max_steps_per_epoch (500)" in capsys.readouterr().err
+
+
+def test_outcomes_script_counts_every_evaluation_of_the_runs(tmp_path, capsys):
+    import json
+
+    from xrobot.evaluate import EpisodeResult, EvalResult
+
+    def evaluation(robot, *specs):
+        eps = [EpisodeResult(i, 0, success=s, unstable=False, length=10, closest_approach=d, touched=d < 0.03,
+                             grasped=s, max_cube_height=0.05 if s else 0.02) for i, (s, d) in enumerate(specs)]
+        return EvalResult(robot, 4, eps).to_dict()
+
+    run = tmp_path / "cell"
+    (run / "evaluations").mkdir(parents=True)
+    (run / "metrics.json").write_text(json.dumps({"evaluation": evaluation("UR5e", (True, 0.01), (False, 0.05))}))
+    (run / "evaluations" / "Sawyer_task4_seed0.json").write_text(json.dumps(
+        evaluation("Sawyer", (True, 0.002), (True, 0.004), (False, 0.025))))
+    old = tmp_path / "old"  # evaluated before the episode measures: skipped, counted
+    old.mkdir()
+    (old / "metrics.json").write_text(json.dumps({"evaluation": {"robot": "UR5e", "episodes": [
+        {"index": 0, "seed": 0, "success": True, "unstable": False, "length": 5, "video": None}]}}))
+    out = tmp_path / "outcomes.md"
+    assert _load("outcomes").main([str(run), str(old), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert f"| {run} / run | UR5e | 2 | 1 | 1 | 0 | 0 | 0 | 1.0 | 5.0 |" in text
+    assert f"| {run} / Sawyer_task4_seed0 | Sawyer | 3 | 2 | 0 | 1 | 0 | 0 | 0.3 | 2.5 |" in text
+    assert "| **all** | UR5e | 2 |" in text and "1 evaluation(s) without the episode measures skipped" in text
+    assert _load("outcomes").main([str(tmp_path / "nope")]) == 2
+    assert "not a run directory" in capsys.readouterr().err

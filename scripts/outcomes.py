@@ -1,0 +1,92 @@
+"""How the evaluated episodes of some runs ended: outcome counts and the gripper's closest approach.
+
+For every run directory given, every evaluation it holds (the run's own in ``metrics.json`` and each
+re-evaluation in ``evaluations/*.json``, as ``xrobot evaluate`` writes them) with the episode
+measures of ``xrobot.evaluate`` becomes one row: robot, episodes, the count of each outcome
+(``xrobot.evaluate.OUTCOMES``) and the median closest approach of the grip site to the cube centre
+(cm) over the successful and over the failed episodes. A last row per robot pools all of them.
+
+    python scripts/outcomes.py runs/t300/*/task4_seed*
+    python scripts/outcomes.py runs/t300/*/task4_seed* --out runs/t300/outcomes.md
+
+Evaluations made before the measures existed are skipped, and counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from xrobot.evaluate import OUTCOMES  # noqa: E402
+
+
+def evaluations(run_dir: Path) -> list[tuple[str, dict]]:
+    """(label, evaluation dict) of every evaluation in ``run_dir`` that has episodes."""
+    found = []
+    metrics = run_dir / "metrics.json"
+    if metrics.exists():
+        ev = json.loads(metrics.read_text()).get("evaluation")
+        if ev and ev.get("episodes"):
+            found.append(("run", ev))
+    for path in sorted((run_dir / "evaluations").glob("*.json")):
+        ev = json.loads(path.read_text())
+        if ev.get("episodes"):
+            found.append((path.stem, ev))
+    return found
+
+
+def _median_cm(episodes: list[dict]) -> str:
+    return f"{100 * np.median([e['closest_approach'] for e in episodes]):.1f}" if episodes else "-"
+
+
+def row(name: str, robot: str, episodes: list[dict]) -> str:
+    counts = [sum(e["outcome"] == o for e in episodes) for o in OUTCOMES]
+    won = [e for e in episodes if e["outcome"] == "success"]
+    lost = [e for e in episodes if e["outcome"] not in ("success", "unstable")]
+    return (f"| {name} | {robot} | {len(episodes)} | " + " | ".join(map(str, counts)) +
+            f" | {_median_cm(won)} | {_median_cm(lost)} |")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+", type=Path, help="run directories")
+    p.add_argument("--out", type=Path, default=None, help="also write the table here (markdown)")
+    a = p.parse_args(argv)
+    missing = [str(r) for r in a.runs if not r.is_dir()]
+    if missing:
+        print(f"error: not a run directory: {', '.join(missing)}", file=sys.stderr)
+        return 2
+    lines = ["| run / evaluation | robot | episodes | " + " | ".join(OUTCOMES) +
+             " | closest approach, successes (cm, median) | closest approach, failures (cm, median) |",
+             "|---|---|---|" + "---|" * len(OUTCOMES) + "---|---|"]
+    pooled: dict[str, list[dict]] = {}
+    skipped = 0
+    for run in a.runs:
+        for label, ev in evaluations(run):
+            if "outcome" not in ev["episodes"][0]:
+                skipped += 1
+                continue
+            robot = ev["robot"]
+            lines.append(row(f"{run} / {label}", robot, ev["episodes"]))
+            pooled.setdefault(robot, []).extend(ev["episodes"])
+    for robot, episodes in pooled.items():
+        lines.append(row("**all**", robot, episodes))
+    if skipped:
+        lines += ["", f"{skipped} evaluation(s) without the episode measures skipped (re-evaluate them "
+                      f"with `xrobot evaluate RUN_DIR`)."]
+    text = "\n".join(lines)
+    print(text)
+    if a.out:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
