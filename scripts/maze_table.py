@@ -207,6 +207,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
         wall += sum(p.get("seconds", 0.0) for p in m["phases"].values())
     n_done = sum(v is not None for v in done.values())
     methods = args.methods.split(",")
+    # the paper's columns: these methods', and GAMA's (its main baseline) beside them in any case
+    paper_methods = methods + ([] if "gama" in methods else ["gama"])
     a = ["# Maze experiments: paper Tables 2 and 1 at a reduced scale", "",
          f"Command: `python scripts/maze_table.py {' '.join(shlex.quote(x) for x in argv)}`  ",
          f"Runs complete: {n_done}/{len(runs)}; summed run wall time {wall / 60:.1f} min "
@@ -223,8 +225,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
          "nine seeds x three goals.", "",
          "## Table 2: zero-shot success rate on the target domain", "",
          "| Task | " + " | ".join(f"{m} (here)" for m in methods) + " | " +
-         " | ".join(f"{m} (paper)" for m in methods) + " | GAMA (paper) | best zero-shot (paper) | here >= best? |",
-         "|" + "---|" * (2 * len(methods) + 4)]
+         " | ".join(f"{m} (paper)" for m in paper_methods) + " | best zero-shot (paper) | here >= best? |",
+         "|" + "---|" * (len(methods) + len(paper_methods) + 3)]
     for key in args.settings.split(","):
         s = get_setting(key.strip())
         for maze in args.mazes.split(","):
@@ -234,7 +236,7 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
             ours_best = max((np.mean(h) for h in here if h), default=None)
             verdict = "—" if ours_best is None else ("yes" if ours_best >= best - 1e-9 else "no")
             a.append(f"| {s.title} ({maze}) | " + " | ".join(_fmt(h) for h in here) + " | " +
-                     " | ".join(_paper(ref, m) for m in methods) + f" | {_paper(ref, 'gama')} | {best:.2f} | {verdict} |")
+                     " | ".join(_paper(ref, m) for m in paper_methods) + f" | {best:.2f} | {verdict} |")
     a += ["", "Source-domain success of the same adapted policies (reference, not in the paper):", "",
           "| Task | " + " | ".join(methods) + " |", "|" + "---|" * (len(methods) + 1)]
     for key in args.settings.split(","):
@@ -247,8 +249,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
           "adversarial term (only with `--compare-no-adv`).", "",
           "| Task | " + " | ".join(f"{m} (here)" for m in methods) + " | " +
           " | ".join(f"{m} lam=0 (here)" for m in methods) + " | " +
-          " | ".join(f"{m} (paper)" for m in methods) + " | GAMA (paper) |",
-          "|" + "---|" * (3 * len(methods) + 2)]
+          " | ".join(f"{m} (paper)" for m in paper_methods) + " |",
+          "|" + "---|" * (2 * len(methods) + len(paper_methods) + 1)]
     for key in args.settings.split(","):
         s = get_setting(key.strip())
         if not s.correspondence:
@@ -258,7 +260,7 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
             c = [cells.get((s.key, maze, m), {}) for m in methods]
             a.append(f"| {s.title} ({maze}) | " + " | ".join(_fmt(x.get("mse", [])) for x in c) + " | " +
                      " | ".join(_fmt(x.get("mse0", [])) for x in c) + " | " +
-                     " | ".join(_paper(ref, m) for m in methods) + f" | {_paper(ref, 'gama')} |")
+                     " | ".join(_paper(ref, m) for m in paper_methods) + " |")
     a += ["", "Action MSE on the target goal, offline (`xrobot maze diagnose RUN_DIR`; not in the paper): "
           "the adapted policy on the source's target-goal demo states, zero-shot in the target domain / in "
           "the source domain; do-nothing = mean squared expert action.", "",
