@@ -4,7 +4,9 @@ For every run directory given, every evaluation it holds (the run's own in ``met
 re-evaluation in ``evaluations/*.json``, as ``xrobot evaluate`` writes them) with the episode
 measures of ``xrobot.evaluate`` becomes one row: robot, episodes, the count of each outcome
 (``xrobot.evaluate.OUTCOMES``) and the median closest approach of the grip site to the cube centre
-(cm) over the successful and over the failed episodes. A last row per robot pools all of them.
+(cm) over the successful and over the failed episodes, and where the failed ones were at that
+closest approach: the grip site's median height above the cube centre and median distance beside
+it (cm). A last row per robot pools all of them.
 
     python scripts/outcomes.py runs/t300/*/task4_seed*
     python scripts/outcomes.py runs/t300/*/task4_seed* --out runs/t300/outcomes.md
@@ -45,12 +47,20 @@ def _median_cm(episodes: list[dict]) -> str:
     return f"{100 * np.median([e['closest_approach'] for e in episodes]):.1f}" if episodes else "-"
 
 
+def _offsets_cm(episodes: list[dict]) -> str:
+    """Median height above and distance beside the cube centre at the closest approach (cm)."""
+    off = np.array([e["closest_offset"] for e in episodes if e.get("closest_offset") is not None])
+    if not len(off):
+        return "- | -"
+    return f"{100 * np.median(off[:, 2]):.1f} | {100 * np.median(np.hypot(off[:, 0], off[:, 1])):.1f}"
+
+
 def row(name: str, robot: str, episodes: list[dict]) -> str:
     counts = [sum(e["outcome"] == o for e in episodes) for o in OUTCOMES]
     won = [e for e in episodes if e["outcome"] == "success"]
     lost = [e for e in episodes if e["outcome"] not in ("success", "unstable")]
     return (f"| {name} | {robot} | {len(episodes)} | " + " | ".join(map(str, counts)) +
-            f" | {_median_cm(won)} | {_median_cm(lost)} |")
+            f" | {_median_cm(won)} | {_median_cm(lost)} | {_offsets_cm(lost)} |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,8 +73,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: not a run directory: {', '.join(missing)}", file=sys.stderr)
         return 2
     lines = ["| run / evaluation | robot | episodes | " + " | ".join(OUTCOMES) +
-             " | closest approach, successes (cm, median) | closest approach, failures (cm, median) |",
-             "|---|---|---|" + "---|" * len(OUTCOMES) + "---|---|"]
+             " | closest approach, successes (cm, median) | closest approach, failures (cm, median) "
+             "| failures: grip site above the cube (cm, median) | failures: beside it (cm, median) |",
+             "|---|---|---|" + "---|" * len(OUTCOMES) + "---|---|---|---|"]
     pooled: dict[str, list[dict]] = {}
     skipped = 0
     for run in a.runs:

@@ -86,6 +86,7 @@ def test_episode_measures_tell_where_an_expert_with_a_part_missing_fails(monkeyp
 
     whole = run(lambda expert, a: a)
     assert whole.outcome == "success" and whole.touched and whole.grasped and whole.closest_approach < 0.01
+    assert np.linalg.norm(whole.closest_offset) == pytest.approx(whole.closest_approach)
     assert whole.max_cube_height > 0.04  # robosuite's success: the cube's centre 4 cm above the table
     never_closes = run(_open_gripper)
     assert never_closes.outcome == "no_grasp" and never_closes.closest_approach < REACH_RADIUS
@@ -94,4 +95,5 @@ def test_episode_measures_tell_where_an_expert_with_a_part_missing_fails(monkeyp
     assert holds_still.outcome == "not_lifted" and holds_still.grasped and holds_still.max_cube_height < 0.03
     stays_put = evaluate_policy(lambda state: np.zeros(4), spec, layout, cfg).episodes[0]
     assert stays_put.outcome == "missed" and stays_put.closest_approach > REACH_RADIUS
+    assert stays_put.closest_offset[2] > 0.1  # the start poses are 15-30 cm above the table
     assert not (stays_put.touched or stays_put.grasped) and abs(stays_put.max_cube_height - 0.02) < 3e-3  # at rest

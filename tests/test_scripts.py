@@ -267,8 +267,9 @@ def test_outcomes_script_counts_every_evaluation_of_the_runs(tmp_path, capsys):
     from xrobot.evaluate import EpisodeResult, EvalResult
 
     def evaluation(robot, *specs):
-        eps = [EpisodeResult(i, 0, success=s, unstable=False, length=10, closest_approach=d, touched=d < 0.03,
-                             grasped=s, max_cube_height=0.05 if s else 0.02) for i, (s, d) in enumerate(specs)]
+        eps = [EpisodeResult(i, 0, success=s, unstable=False, length=10, closest_approach=d,
+                             closest_offset=[0.0, 0.6 * d, 0.8 * d], touched=d < 0.03, grasped=s,
+                             max_cube_height=0.05 if s else 0.02) for i, (s, d) in enumerate(specs)]
         return EvalResult(robot, 4, eps).to_dict()
 
     run = tmp_path / "cell"
@@ -283,8 +284,8 @@ def test_outcomes_script_counts_every_evaluation_of_the_runs(tmp_path, capsys):
     out = tmp_path / "outcomes.md"
     assert _load("outcomes").main([str(run), str(old), "--out", str(out)]) == 0
     text = out.read_text()
-    assert f"| {run} / run | UR5e | 2 | 1 | 1 | 0 | 0 | 0 | 1.0 | 5.0 |" in text
-    assert f"| {run} / Sawyer_task4_seed0 | Sawyer | 3 | 2 | 0 | 1 | 0 | 0 | 0.3 | 2.5 |" in text
+    assert f"| {run} / run | UR5e | 2 | 1 | 1 | 0 | 0 | 0 | 1.0 | 5.0 | 4.0 | 3.0 |" in text
+    assert f"| {run} / Sawyer_task4_seed0 | Sawyer | 3 | 2 | 0 | 1 | 0 | 0 | 0.3 | 2.5 | 2.0 | 1.5 |" in text
     assert "| **all** | UR5e | 2 |" in text and "1 evaluation(s) without the episode measures skipped" in text
     assert _load("outcomes").main([str(tmp_path / "nope")]) == 2
     assert "not a run directory" in capsys.readouterr().err

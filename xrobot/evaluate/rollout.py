@@ -7,7 +7,8 @@ the state for instability are reported as ``unstable`` and left out of the succe
 counted, and ``success_rate_all`` counts them as failures).
 
 Every episode also records how far it got, so a failed transfer says *where* it fails:
-``closest_approach`` (m, grip site to cube centre), ``touched`` (the gripper touched the cube),
+``closest_approach`` (m, grip site to cube centre) with the offset there (``closest_offset``:
+above or beside the cube), ``touched`` (the gripper touched the cube),
 ``grasped`` (robosuite's own grasp test, both finger pads on the cube) at any step, and
 ``max_cube_height`` (m, the cube centre's highest point above the table top over the steps; it
 rests at ~0.02, success is robosuite's 0.04), and the ``outcome`` they imply (:data:`OUTCOMES`):
@@ -89,6 +90,9 @@ class EpisodeResult:
     video: str | None = None
     closest_approach: float = float("nan")
     """Smallest grip-site to cube-centre distance (m) over the episode."""
+    closest_offset: list[float] | None = None
+    """Grip site minus cube centre (m, world x, y, z; z up) at that closest approach: a near miss
+    above the cube has a large z, one beside it a large x or y."""
     touched: bool = False
     """The gripper touched the cube at some step."""
     grasped: bool = False
@@ -179,7 +183,8 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
                               f"{layout.sizes}; was the policy trained for another robot?")
         record = render and i < n_video
         frames, success, steps = [], False, 0
-        closest, touched, grasped = np.linalg.norm(env.eef_pos() - env.cube_pos()), False, False
+        offset = env.eef_pos() - env.cube_pos()
+        closest, closest_offset, touched, grasped = float(np.linalg.norm(offset)), offset, False, False
         height = -np.inf
         for t in range(spec.horizon):
             if record and t % cfg.frame_skip == 0:
@@ -187,7 +192,9 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
             action = np.asarray(policy(layout.flatten(obs)), dtype=np.float64)
             obs, _, _, info = env.step(np.clip(action, -1.0, 1.0))
             steps = t + 1
-            closest = min(closest, float(np.linalg.norm(env.eef_pos() - env.cube_pos())))
+            offset = env.eef_pos() - env.cube_pos()
+            if np.linalg.norm(offset) < closest:
+                closest, closest_offset = float(np.linalg.norm(offset)), offset
             touched = touched or env.touching()
             grasped = grasped or env.grasping()
             height = max(height, float(env.cube_pos()[2] - env.table_offset[2]))
@@ -197,7 +204,8 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
                 success = True
                 break
         ep = EpisodeResult(i, seed, success and not env.unstable, env.unstable, steps,
-                           closest_approach=float(closest), touched=touched, grasped=grasped,
+                           closest_approach=closest, closest_offset=[float(v) for v in closest_offset],
+                           touched=touched, grasped=grasped,
                            max_cube_height=height)
         if record:
             from xrobot.video import caption, write_mp4
