@@ -29,18 +29,26 @@ from xrobot.evaluate import OUTCOMES  # noqa: E402
 
 
 def evaluations(run_dir: Path) -> list[tuple[str, dict]]:
-    """(label, evaluation dict) of every evaluation in ``run_dir`` that has episodes."""
-    found = []
+    """(label, evaluation dict) of every evaluation in ``run_dir`` that has episodes. A
+    re-evaluation of the same episodes as an earlier one (same robot, task and episode seeds: the
+    rollouts are deterministic) replaces it, so nothing is counted twice and the newer measures
+    win."""
+    found: dict[tuple, tuple[str, dict]] = {}
     metrics = run_dir / "metrics.json"
     if metrics.exists():
         ev = json.loads(metrics.read_text()).get("evaluation")
         if ev and ev.get("episodes"):
-            found.append(("run", ev))
+            found[_episodes_key(ev)] = ("run", ev)
     for path in sorted((run_dir / "evaluations").glob("*.json")):
         ev = json.loads(path.read_text())
         if ev.get("episodes"):
-            found.append((path.stem, ev))
-    return found
+            found.pop(_episodes_key(ev), None)  # re-inserted last: the newer evaluation's place
+            found[_episodes_key(ev)] = (path.stem, ev)
+    return list(found.values())
+
+
+def _episodes_key(ev: dict) -> tuple:
+    return ev.get("robot"), ev.get("task_id"), tuple(e.get("seed") for e in ev["episodes"])
 
 
 def _median_cm(episodes: list[dict]) -> str:

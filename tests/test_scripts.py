@@ -277,6 +277,8 @@ def test_outcomes_script_counts_every_evaluation_of_the_runs(tmp_path, capsys):
     (run / "metrics.json").write_text(json.dumps({"evaluation": evaluation("UR5e", (True, 0.01), (False, 0.05))}))
     (run / "evaluations" / "Sawyer_task4_seed0.json").write_text(json.dumps(
         evaluation("Sawyer", (True, 0.002), (True, 0.004), (False, 0.025))))
+    (run / "evaluations" / "UR5e_task4_seed0.json").write_text(  # the run's own episodes again
+        (run / "metrics.json").read_text().replace('{"evaluation": ', "")[:-1])
     old = tmp_path / "old"  # evaluated before the episode measures: skipped, counted
     old.mkdir()
     (old / "metrics.json").write_text(json.dumps({"evaluation": {"robot": "UR5e", "episodes": [
@@ -284,7 +286,8 @@ def test_outcomes_script_counts_every_evaluation_of_the_runs(tmp_path, capsys):
     out = tmp_path / "outcomes.md"
     assert _load("outcomes").main([str(run), str(old), "--out", str(out)]) == 0
     text = out.read_text()
-    assert f"| {run} / run | UR5e | 2 | 1 | 1 | 0 | 0 | 0 | 1.0 | 5.0 | 4.0 | 3.0 |" in text
+    assert f"| {run} / UR5e_task4_seed0 | UR5e | 2 | 1 | 1 | 0 | 0 | 0 | 1.0 | 5.0 | 4.0 | 3.0 |" in text
+    assert f"| {run} / run |" not in text  # the same episodes, counted once
     assert f"| {run} / Sawyer_task4_seed0 | Sawyer | 3 | 2 | 0 | 1 | 0 | 0 | 0.3 | 2.5 | 2.0 | 1.5 |" in text
     assert "| **all** | UR5e | 2 |" in text and "1 evaluation(s) without the episode measures skipped" in text
     assert _load("outcomes").main([str(tmp_path / "nope")]) == 2
