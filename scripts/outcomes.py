@@ -6,7 +6,7 @@ measures of ``xrobot.evaluate`` becomes one row: robot, episodes, the count of e
 (``xrobot.evaluate.OUTCOMES``) and the median closest approach of the grip site to the cube centre
 (cm) over the successful and over the failed episodes, and where the failed ones were at that
 closest approach: the grip site's median height above the cube centre and median distance beside
-it (cm). A last row per robot pools all of them.
+it, with the signed medians of its x and y offsets (cm; world frame, the robot's base at -x). A last row per robot pools all of them.
 
     python scripts/outcomes.py runs/t300/*/task4_seed*
     python scripts/outcomes.py runs/t300/*/task4_seed* --out runs/t300/outcomes.md
@@ -60,7 +60,8 @@ def _offsets_cm(episodes: list[dict]) -> str:
     off = np.array([e["closest_offset"] for e in episodes if e.get("closest_offset") is not None])
     if not len(off):
         return "- | -"
-    return f"{100 * np.median(off[:, 2]):.1f} | {100 * np.median(np.hypot(off[:, 0], off[:, 1])):.1f}"
+    x, y, z = 100 * np.median(off, axis=0)
+    return f"{z:.1f} | {100 * np.median(np.hypot(off[:, 0], off[:, 1])):.1f} (x {x:.1f}, y {y:.1f})"
 
 
 def row(name: str, robot: str, episodes: list[dict]) -> str:
@@ -82,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     lines = ["| run / evaluation | robot | episodes | " + " | ".join(OUTCOMES) +
              " | closest approach, successes (cm, median) | closest approach, failures (cm, median) "
-             "| failures: grip site above the cube (cm, median) | failures: beside it (cm, median) |",
+             "| failures: grip site above the cube (cm, median) | failures: beside it (cm, median; x, y: "
+             "signed world-frame medians) |",
              "|---|---|---|" + "---|" * len(OUTCOMES) + "---|---|---|---|"]
     pooled: dict[str, list[dict]] = {}
     skipped = 0

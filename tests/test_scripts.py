@@ -286,9 +286,9 @@ def test_outcomes_script_counts_every_evaluation_of_the_runs(tmp_path, capsys):
     out = tmp_path / "outcomes.md"
     assert _load("outcomes").main([str(run), str(old), "--out", str(out)]) == 0
     text = out.read_text()
-    assert f"| {run} / UR5e_task4_seed0 | UR5e | 2 | 1 | 1 | 0 | 0 | 0 | 1.0 | 5.0 | 4.0 | 3.0 |" in text
+    assert f"| {run} / UR5e_task4_seed0 | UR5e | 2 | 1 | 1 | 0 | 0 | 0 | 1.0 | 5.0 | 4.0 | 3.0 (x 0.0, y 3.0) |" in text
     assert f"| {run} / run |" not in text  # the same episodes, counted once
-    assert f"| {run} / Sawyer_task4_seed0 | Sawyer | 3 | 2 | 0 | 1 | 0 | 0 | 0.3 | 2.5 | 2.0 | 1.5 |" in text
+    assert f"| {run} / Sawyer_task4_seed0 | Sawyer | 3 | 2 | 0 | 1 | 0 | 0 | 0.3 | 2.5 | 2.0 | 1.5 (x 0.0, y 1.5) |" in text
     assert "| **all** | UR5e | 2 |" in text and "1 evaluation(s) without the episode measures skipped" in text
     assert _load("outcomes").main([str(tmp_path / "nope")]) == 2
     assert "not a run directory" in capsys.readouterr().err
