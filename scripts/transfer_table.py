@@ -144,16 +144,19 @@ def outcome_table(variants: list[str], results: dict[tuple, dict]) -> list[str]:
     existed are left out and counted. No lines when no cell has them."""
     from xrobot.evaluate import OUTCOMES
 
-    lines = []
+    lines, measured = [], False
     for v in variants:
         mine = [m["evaluation"] for (vv, _, _), m in results.items() if vv == v]
         have = [ev["outcomes"] for ev in mine if "outcomes" in ev]
         if have:
+            measured = True
             total = {o: sum(h[o] for h in have) for o in OUTCOMES}
             n = sum(total.values())
             lines.append(f"| {v} | " + " | ".join(f"{total[o] / n:.2f}" for o in OUTCOMES) +
                          f" | {n} | {len(mine) - len(have)} |")
-    if not lines:
+        elif mine:
+            lines.append(f"| {v} | " + " | ".join("-" for _ in OUTCOMES) + f" | 0 | {len(mine)} |")
+    if not measured:
         return []
     return ["", "How the zero-shot episodes ended (fraction of a variant's episodes over its cells; "
                 "missed: the gripper never reached the cube, no_grasp: reached, never held it, "
