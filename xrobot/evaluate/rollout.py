@@ -193,8 +193,9 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
             obs, _, _, info = env.step(np.clip(action, -1.0, 1.0))
             steps = t + 1
             offset = env.eef_pos() - env.cube_pos()
-            if np.linalg.norm(offset) < closest:
-                closest, closest_offset = float(np.linalg.norm(offset)), offset
+            distance = float(np.linalg.norm(offset))
+            if distance < closest:
+                closest, closest_offset = distance, offset
             touched = touched or env.touching()
             grasped = grasped or env.grasping()
             height = max(height, float(env.cube_pos()[2] - env.table_offset[2]))
