@@ -30,6 +30,7 @@ import numpy as np
 from maze.collect import default_demo_path
 from maze.settings import SOURCE, TARGET, available_settings, get_setting
 from xrobot.errors import XRobotError
+from xrobot.evaluate.diagnose import fit_latent_probe
 from xrobot.report import RunDir
 
 __all__ = ["alignment_score", "action_transfer", "latent_picture", "diagnose_maze_run"]
@@ -47,9 +48,6 @@ def alignment_score(model, normalizers, setting: str, source_states: np.ndarray,
                     steps: int = 1000, batch: int = 256, hidden: int = 256, max_states: int = 20000) -> dict:
     """Table 1's score for a trained model (see the module docstring). ``source_states`` are raw
     source-domain states; their target counterparts come from the setting's correspondence."""
-    import torch
-    from torch import nn
-
     s = get_setting(setting)
     rng = np.random.default_rng(seed)
     states = np.asarray(source_states, dtype=np.float32)
@@ -61,25 +59,15 @@ def alignment_score(model, normalizers, setting: str, source_states: np.ndarray,
     target_test = s.corresponding_target_obs(test).astype(np.float32)
     was_training = model.training
     model.eval()
-    z_train = torch.from_numpy(_encode(model, train, normalizers[SOURCE], SOURCE))
-    z_src = torch.from_numpy(_encode(model, test, normalizers[SOURCE], SOURCE))
-    z_tgt = torch.from_numpy(_encode(model, target_test, normalizers[TARGET], TARGET))
+    z_train = _encode(model, train, normalizers[SOURCE], SOURCE)
+    z_src = _encode(model, test, normalizers[SOURCE], SOURCE)
+    z_tgt = _encode(model, target_test, normalizers[TARGET], TARGET)
     norm = normalizers[SOURCE]
-    y_train = torch.from_numpy(norm.normalize(train))
-    torch.manual_seed(seed)
-    dec = nn.Sequential(nn.Linear(z_train.shape[1], hidden), nn.ReLU(), nn.Linear(hidden, hidden),
-                        nn.ReLU(), nn.Linear(hidden, states.shape[1]))
-    opt = torch.optim.Adam(dec.parameters(), lr=1e-3)
     t0 = time.time()
-    for _ in range(steps):
-        i = torch.from_numpy(rng.integers(0, len(z_train), batch))
-        loss = ((dec(z_train[i]) - y_train[i]) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    with torch.no_grad():
-        pred_from_tgt = norm.denormalize(dec(z_tgt).numpy())
-        pred_from_src = norm.denormalize(dec(z_src).numpy())
+    decode = fit_latent_probe(z_train, norm.normalize(train), rng, seed=seed, steps=steps, batch=batch,
+                              hidden=hidden)
+    pred_from_tgt = norm.denormalize(decode(z_tgt))
+    pred_from_src = norm.denormalize(decode(z_src))
     model.train(was_training)
     mse = lambda a, b: float(np.mean((a - b) ** 2))
     nmse = lambda a, b: float(np.mean(((a - b) / norm.std) ** 2))
@@ -90,9 +78,9 @@ def alignment_score(model, normalizers, setting: str, source_states: np.ndarray,
             "source_recon_mse_normalized": nmse(pred_from_src, test),
             "mean_predictor_mse": mse(mean_pred, test),
             "per_component_mse": np.mean((pred_from_tgt - test) ** 2, axis=0).tolist(),
-            "latent_pair_distance": float(np.mean(np.linalg.norm(z_tgt.numpy() - z_src.numpy(), axis=1))),
+            "latent_pair_distance": float(np.mean(np.linalg.norm(z_tgt - z_src, axis=1))),
             "latent_random_pair_distance": float(np.mean(np.linalg.norm(
-                z_tgt.numpy() - z_src.numpy()[rng.permutation(len(z_src))], axis=1))),
+                z_tgt - z_src[rng.permutation(len(z_src))], axis=1))),
             "train_states": int(n_train), "test_states": int(len(test)), "decoder_steps": steps,
             "seconds": time.time() - t0}
 

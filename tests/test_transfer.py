@@ -100,6 +100,25 @@ def test_evaluate_from_run_directory_alone(tiny_run, tmp_path):
         evaluate_run(moved, robot="Panda", episodes=1)
 
 
+def test_diagnose_from_run_directory(tiny_run, capsys):
+    from xrobot.cli import main
+    from xrobot.evaluate.diagnose import DIAGNOSIS_FILE, diagnose_run
+
+    cfg, _ = tiny_run
+    diag = diagnose_run(cfg.out, steps=20)
+    belief = diag["gripper_belief_cm"]
+    # the target robot has no target-task demos (zero-shot): its proxy tasks only
+    assert sorted(belief["UR5e"]) == ["0", "1", "2", "3", "5", "6", "7", "8"]
+    assert diag["action_error"]["UR5e"]["all"]["states"] == 0
+    assert diag["action_error"]["Sawyer"]["all"]["states"] > 0
+    assert json.loads((RunDir(cfg.out).path / DIAGNOSIS_FILE).read_text())["target_task"] == 4
+    assert main(["diagnose", cfg.out, "--steps", "20"]) == 0
+    out = capsys.readouterr().out
+    assert f"| {cfg.out} | " in out and "target belief bias" in out
+    with pytest.raises(XRobotError, match="does not exist; collect it with `xrobot collect --robot Sawyer`"):
+        diagnose_run(cfg.out, data_dir=str(RunDir(cfg.out).path / "nowhere"), write=False)
+
+
 def test_interrupted_run_says_so(tmp_path, monkeypatch, tiny_run):
     import xrobot.align as align_pkg
 
@@ -206,3 +225,8 @@ def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
         assert "success on the source robot (Sawyer)" in run.report.read_text()
     res = evaluate_run(run.path, robot="UR5e", episodes=1, video=0, progress=False)
     assert len(res.episodes) == 1
+    if kwargs.get("method") == "gama":
+        from xrobot.evaluate.diagnose import diagnose_run
+
+        with pytest.raises(XRobotError, match="GAMA run: it has no shared latent space.*valid methods: ours, ours-s"):
+            diagnose_run(run.path)

@@ -154,6 +154,44 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _add_diagnose(sub) -> None:
+    p = sub.add_parser("diagnose", help="offline: where a run's latent space puts the target gripper",
+                       description="Fit a probe from the source robot's latent states to its gripper "
+                                   "position, read it on the target robot's latents (the gripper belief), "
+                                   "and compare the adapted policy's actions with the expert's on the target "
+                                   "task (xrobot.evaluate.diagnose). Writes RUN_DIR/diagnosis.json.")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--demos", type=int, default=100, help="demos per task and robot to read (default 100)")
+    p.add_argument("--steps", type=int, default=2000, help="probe training steps (default 2000)")
+    p.add_argument("--data-dir", default=None, help="demo files' directory (default: the run's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_diagnose)
+
+
+def _cmd_diagnose(args) -> int:
+    import json
+
+    from xrobot.evaluate.diagnose import DIAGNOSIS_FILE, NEAR_CUBE, diagnose_run, summary_row
+    from xrobot.report import RunDir
+
+    fmt = lambda v, sign="+": "-" if v is None else " ".join(f"{x:{sign}.1f}" for x in v)
+    print("| run | zero-shot success | target belief bias x y z (cm) | its RMSE (cm) | source floor RMSE "
+          "(cm) | target action bias x y z |")
+    print("|---|---|---|---|---|---|")
+    for run_dir in args.run_dirs:
+        diag = diagnose_run(run_dir, demos=args.demos, seed=args.seed, steps=args.steps,
+                            data_dir=args.data_dir)
+        metrics = RunDir(run_dir).metrics
+        rate = json.loads(metrics.read_text()).get("success_rate") if metrics.exists() else None
+        row = summary_row(diag, rate)
+        act = row["target_action_bias"]
+        print(f"| {run_dir} | {'-' if rate is None else f'{rate:.2f}'} | {fmt(row['target_belief_bias_cm'])} | "
+              f"{fmt(row['target_belief_rmse_cm'], '')} | {fmt(row['source_belief_rmse_cm'], '')} | "
+              f"{'-' if act is None else ' '.join(f'{x:+.3f}' for x in act)} |", flush=True)
+    print(f"near the cube (< {100 * NEAR_CUBE:.0f} cm) on the target task; each run's {DIAGNOSIS_FILE} has all tasks")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from xrobot import __version__
 
@@ -163,6 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_collect(sub)
     _add_transfer(sub)
     _add_evaluate(sub)
+    _add_diagnose(sub)
     # the only place xrobot imports maze (DESIGN.md's dependency rule)
     from maze.cli import add_maze_commands
 
