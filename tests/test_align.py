@@ -64,12 +64,14 @@ class Problem:
                 x = x + 0.15 * a + self.rng.normal(0, 0.02, 2).astype(np.float32)
         return np.array(xs, np.float32), np.array(acts, np.float32)
 
-    def data(self, d: int, tasks: list[int], n_traj: int = 60) -> DomainData:
+    def data(self, d: int, tasks: list[int], n_traj: int = 60, anchored: bool = False) -> DomainData:
+        """``anchored``: with the latent position x itself as anchor features (what both domains
+        measure alike, as the robots' gripper position)."""
         parts = [(self.rollouts(k, n_traj), k) for k in tasks]
         x = np.concatenate([p[0][0] for p in parts])
         a = np.concatenate([p[0][1] for p in parts])
         k = np.concatenate([np.full(len(p[0][0]), p[1]) for p in parts])
-        return DomainData(self.state(x, d), self.action(a, d), k, d)
+        return DomainData(self.state(x, d), self.action(a, d), k, d, anchors=x if anchored else None)
 
 
 def small_cfg(**kw) -> AlignConfig:
@@ -159,10 +161,11 @@ def test_zero_shot_transfer_on_held_out_task(transfer_runs):
 
 # -- training mechanics ----------------------------------------------------------------------------
 
-def tiny_problem(state_dims=(4, 5), action_dims=(2, 3), n=(200, 120), tasks=3, seed=0):
+def tiny_problem(state_dims=(4, 5), action_dims=(2, 3), n=(200, 120), tasks=3, seed=0, anchors=0):
     rng = np.random.default_rng(seed)
     return [DomainData(rng.normal(size=(m, s)), rng.uniform(-1, 1, size=(m, a)),
-                       rng.integers(0, tasks, size=m), d)
+                       rng.integers(0, tasks, size=m), d,
+                       anchors=rng.normal(size=(m, anchors)) if anchors else None)
             for d, (s, a, m) in enumerate(zip(state_dims, action_dims, n))]
 
 
@@ -376,6 +379,7 @@ def test_adversarial_loss_forms():
     ("align_loss", "wasserstein", "mmd"), ("adv_form", "wgan", "confusion"),
     ("hidden", 0, "hidden"), ("lam", -1.0, "lam"), ("lr", 0.0, "lr"),
     ("max_steps_per_epoch", 0, "max_steps_per_epoch"), ("align_epochs", -1, "align_epochs"),
+    ("anchor_weight", -1.0, "anchor_weight"),
 ])
 def test_config_validation_names_the_field(field, value, needle):
     with pytest.raises(XRobotError) as err:
@@ -559,12 +563,13 @@ def _stop_after(epoch: int):
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(disc_grad_penalty=1.0, method="ours-s"),
-                                dict(align_loss="mmd", min_steps_per_epoch=9)])
+                                dict(align_loss="mmd", min_steps_per_epoch=9), dict(anchor_weight=0.5)])
 def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
     from xrobot.align.state import ALIGN_STATE_FILE, saved_align_epochs
 
     strip = lambda h: {k: v for k, v in h.items() if k not in ("wall_s", "samples_per_s")}
-    domains = tiny_problem(n=(200, 50))  # unequal domains: the small one's sampler wraps mid-epoch
+    # unequal domains: the small one's sampler wraps mid-epoch
+    domains = tiny_problem(n=(200, 50), anchors=3 if kw.get("anchor_weight") else 0)
     cfg = tiny_cfg(align_epochs=4, **kw)
     straight, h_straight = trained_tiny(cfg, domains)
 
@@ -634,3 +639,74 @@ def test_torch_threads_sets_and_restores_the_thread_count():
     assert torch.get_num_threads() == before
     with torch_threads(None):
         assert torch.get_num_threads() == before
+
+
+# -- the shared-coordinates anchor (AlignConfig.anchor_weight) ------------------------------------
+
+def _first_components_error(model, problem, domains) -> list[float]:
+    """Per domain: mean squared distance of z[:, :2] from the latent position x."""
+    out = []
+    with torch.no_grad():
+        for d in domains:
+            z = model.encode(torch.from_numpy(d.states), d.domain)[:, :2].numpy()
+            out.append(float(((z - d.anchors) ** 2).mean()))
+    return out
+
+
+def test_anchor_puts_the_shared_coordinates_in_the_first_latent_components():
+    problem = Problem()
+    domains = [problem.data(d, PROXY, n_traj=20, anchored=True) for d in (0, 1)]
+    norms = fit_normalizers(domains)
+    raw_anchors = [d.anchors for d in domains]
+    domains = [n.apply(d) for n, d in zip(norms, domains)]
+    assert all(np.array_equal(d.anchors, a) for d, a in zip(domains, raw_anchors))  # not normalised
+    errors, hists = {}, {}
+    for w in (0.0, 1.0):
+        cfg = small_cfg(anchor_weight=w, align_epochs=6)
+        seed_everything(0)
+        model = LatentPolicyModel([4, 5], [2, 2], 9, cfg)
+        hists[w] = align(model, domains, cfg)
+        errors[w] = _first_components_error(model, problem, domains)
+    assert "anchor_loss" not in hists[0.0] and len(hists[1.0]["anchor_loss"]) == 6
+    assert hists[1.0]["anchor_loss"][-1] < 0.1 * hists[1.0]["anchor_loss"][0]
+    var = float(np.concatenate([d.anchors for d in domains]).var())
+    # in both domains, z[:, :2] is the position: the two encoders agree on it
+    assert max(errors[1.0]) < 0.05 * var < min(errors[0.0])
+
+
+def test_anchor_needs_anchors_of_one_size_that_fit_the_latent():
+    cfg = tiny_cfg(anchor_weight=1.0)
+    model = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    with pytest.raises(XRobotError, match=r"needs anchors of one size K in every domain; got K per domain \{0: None, 1: None\}"):
+        align(model, tiny_problem(), cfg)
+    mixed = tiny_problem(anchors=2)
+    mixed[1] = DomainData(mixed[1].states, mixed[1].actions, mixed[1].tasks, 1, anchors=np.zeros((120, 3)))
+    with pytest.raises(XRobotError, match=r"\{0: 2, 1: 3\}"):
+        align(model, mixed, cfg)
+    with pytest.raises(XRobotError, match="9 anchor features do not fit in latent_dim=8"):
+        align(model, tiny_problem(anchors=9), cfg)
+    with pytest.raises(XRobotError, match=r"anchors must be \[N, K\] with N = 3 samples, got shape \(2, 1\)"):
+        DomainData(np.zeros((3, 2)), np.zeros((3, 1)), [0, 0, 1], 0, anchors=np.zeros((2, 1)))
+    # anchors travel with a task selection, and without anchor_weight they are ignored
+    d = tiny_problem(anchors=2)[0]
+    sel = d.select_tasks(1)
+    np.testing.assert_array_equal(sel.anchors, d.anchors[d.tasks == 1])
+    assert "anchor_loss" not in align(LatentPolicyModel([4, 5], [2, 3], 4, tiny_cfg()), tiny_problem(anchors=2),
+                                      tiny_cfg())
+
+
+def test_data_fingerprint_covers_anchors_and_is_unchanged_without_them():
+    import hashlib
+
+    from xrobot.align.state import data_fingerprint
+
+    plain = tiny_problem()
+    h = hashlib.sha1()  # the fingerprint as it was before anchors existed
+    for d in plain:
+        h.update(np.int64(d.domain).tobytes())
+        for a in (d.states, d.actions, d.tasks):
+            h.update(str((a.dtype.str, a.shape)).encode())
+            h.update(a.tobytes())
+    assert data_fingerprint(plain) == h.hexdigest()
+    anchored = [DomainData(d.states, d.actions, d.tasks, d.domain, anchors=np.zeros((len(d), 2))) for d in plain]
+    assert data_fingerprint(anchored) != data_fingerprint(plain)

@@ -91,6 +91,9 @@ def _add_transfer(sub) -> None:
                    help="encoder's adversarial term: confusion (default) or minimax (eq. 2 verbatim)")
     p.add_argument("--disc-grad-penalty", type=float, default=0.0, metavar="GAMMA",
                    help="weight of an R1 gradient penalty on the discriminator (default 0, the paper's objective)")
+    p.add_argument("--anchor-weight", type=float, default=0.0, metavar="W",
+                   help="pull the first latent components to the gripper's world position in both robots "
+                        "(not in the paper; default 0)")
     p.add_argument("--no-bc", action="store_true", help="alignment without BC (adversarial only)")
     p.add_argument("--proxy-tasks", default=None, help="proxy tasks for alignment (default: all others)")
     p.add_argument("--align-from", default=None, metavar="RUN_DIR",
@@ -115,7 +118,8 @@ def _cmd_transfer(args) -> int:
                          controller=args.controller, data_dir=args.data_dir, workers=args.workers,
                          preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
                          threads=args.threads, align_loss=args.align_loss, adv_form=args.adv_form,
-                         disc_grad_penalty=args.disc_grad_penalty, use_bc=not args.no_bc,
+                         disc_grad_penalty=args.disc_grad_penalty, anchor_weight=args.anchor_weight,
+                         use_bc=not args.no_bc,
                          proxy_tasks_used=args.proxy_tasks, align_from=args.align_from,
                          source_episodes=args.source_episodes,
                          progress=not args.no_progress, **base)

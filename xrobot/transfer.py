@@ -98,6 +98,11 @@ class TransferConfig:
     (eq. (2) verbatim); see :mod:`xrobot.align.losses`."""
     disc_grad_penalty: float = 0.0
     """R1 gradient penalty weight on the discriminator (``xrobot.align.AlignConfig``); 0: the paper."""
+    anchor_weight: float = 0.0
+    """Weight of the shared-coordinates anchor (``xrobot.align.AlignConfig.anchor_weight``; 0: the
+    paper): the first three latent components are pulled to the gripper's world position
+    (``robot0_eef_pos``) in both robots, standardised by statistics pooled over both robots'
+    proxy-task demos (one map for both, so equal positions get equal anchors)."""
     use_bc: bool = True
     """BC during alignment; False is the adversarial-only ablation (paper Table 4)."""
     proxy_tasks_used: list[int] | None = None
@@ -138,6 +143,11 @@ class TransferConfig:
                                   f"the tasks other than the target task {self.target_task}")
         if self.lam < 0:
             raise XRobotError(f"--lam must be >= 0, got {self.lam}")
+        if self.anchor_weight < 0:
+            raise XRobotError(f"--anchor-weight must be >= 0, got {self.anchor_weight}")
+        if self.anchor_weight > 0 and self.method == "gama":
+            raise XRobotError("--anchor-weight shapes the shared latent space of ours / ours-s; GAMA has none "
+                              "(valid methods with an anchor: ours, ours-s)")
         if self.align_from is not None:
             self._adopt_alignment_tasks()
         if self.out is None:
@@ -194,6 +204,7 @@ class TransferConfig:
 
         return AlignConfig.preset(self.preset, method=self.method, align_loss=self.align_loss,
                                   adv_form=self.adv_form, disc_grad_penalty=self.disc_grad_penalty,
+                                  anchor_weight=self.anchor_weight,
                                   use_bc=self.use_bc, **self._epoch_overrides()).validate()
 
 
@@ -242,9 +253,21 @@ def _load_domains(cfg: TransferConfig, paths: dict[str, Path]):
     if cfg.target_task not in set(src.tasks.tolist()):
         raise XRobotError(f"{paths[cfg.src]} has no demos of target task {cfg.target_task}")
     src_proxy, src_target = src.select_tasks(cfg.proxy_tasks), src.select_tasks([cfg.target_task])
-    as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts)
+    anchor = _shared_anchor(src_proxy, tgt) if cfg.anchor_weight > 0 else (lambda a: None)
+    as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts, anchor(a))
     return (as_domain(src_proxy, SOURCE), as_domain(tgt, TARGET), as_domain(src_target, SOURCE),
             {"src": src.layout, "tgt": tgt.layout})
+
+
+def _shared_anchor(*alignment_arrays):
+    """``anchor(arrays)``: a demo array's gripper positions, standardised by one map for every
+    robot, fitted on the alignment's data (both robots' proxy-task demos)."""
+    from xrobot.envs.layout import ANCHOR_KEY
+
+    position = lambda a: a.states[:, a.layout.slices()[ANCHOR_KEY]].astype(np.float64)
+    pooled = np.concatenate([position(a) for a in alignment_arrays])
+    mean, std = pooled.mean(0), pooled.std(0)
+    return lambda a: ((position(a) - mean) / std).astype(np.float32)
 
 
 def run_transfer(cfg: TransferConfig) -> dict:

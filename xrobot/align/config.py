@@ -108,6 +108,15 @@ class AlignConfig:
     cannot spike when q briefly separates the domains: without it, the maze runs' BC loss jumps
     up to 10x mid-alignment and recovers slowly (``bc_loss`` in a run's metrics)."""
 
+    anchor_weight: float = 0.0
+    """Weight of the shared-coordinates anchor (not in the paper; 0 is the paper's objective). With
+    ``w > 0``, every domain's data carries *anchor features*, measured alike in every domain (the
+    robots' gripper position in the world frame, normalised by one shared map), and alignment adds
+    ``w * mean_d ||z_d[:, :K] - anchor_d||^2``: the first ``K`` latent components are those
+    features in every domain. Distribution matching alone leaves near-symmetries of the state
+    distributions unresolved (``xrobot diagnose`` finds the target gripper's position read out of
+    its latents off by centimetres); the anchor pins the coordinates they share."""
+
     seed: int = 0
     """Seed of weight initialisation (via seed_everything) and of batch sampling."""
 
@@ -165,6 +174,8 @@ class AlignConfig:
             raise XRobotError(f"lam must be >= 0, got {self.lam!r}")
         if not (isinstance(self.disc_grad_penalty, (int, float)) and self.disc_grad_penalty >= 0):
             raise XRobotError(f"disc_grad_penalty must be a number >= 0, got {self.disc_grad_penalty!r}")
+        if not (isinstance(self.anchor_weight, (int, float)) and self.anchor_weight >= 0):
+            raise XRobotError(f"anchor_weight must be a number >= 0, got {self.anchor_weight!r}")
         if not self.lr > 0:
             raise XRobotError(f"lr must be > 0, got {self.lr!r}")
         if not self.use_bc and self.lam == 0:

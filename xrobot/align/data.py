@@ -23,6 +23,9 @@ class DomainData:
         domain: the domain id ``d`` in ``0..D-1`` this data belongs to.
         episode_starts: optional ``[E]`` int64 index of each episode's first sample (kept for
             methods that need trajectories; alignment itself samples transitions i.i.d.).
+        anchors: optional ``[N, K]`` float32 anchor features (``AlignConfig.anchor_weight``):
+            quantities every domain measures alike, already put on one shared scale (they are
+            not touched by this domain's :class:`Normalizer`).
     """
 
     states: np.ndarray
@@ -30,6 +33,7 @@ class DomainData:
     tasks: np.ndarray
     domain: int
     episode_starts: np.ndarray | None = None
+    anchors: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         # Coerce once here so every consumer can rely on dtypes and shapes.
@@ -53,6 +57,11 @@ class DomainData:
             raise XRobotError(f"domain {self.domain}: task ids must be >= 0, got {self.tasks.min()}")
         if self.episode_starts is not None:
             self.episode_starts = np.asarray(self.episode_starts, dtype=np.int64)
+        if self.anchors is not None:
+            self.anchors = np.ascontiguousarray(self.anchors, dtype=np.float32)
+            if self.anchors.ndim != 2 or len(self.anchors) != n or self.anchors.shape[1] < 1:
+                raise XRobotError(f"domain {self.domain}: anchors must be [N, K] with N = {n} samples, "
+                                  f"got shape {self.anchors.shape}")
 
     def __len__(self) -> int:
         return len(self.states)
@@ -73,7 +82,8 @@ class DomainData:
             present = ", ".join(str(t) for t in np.unique(self.tasks))
             raise XRobotError(f"domain {self.domain} has no samples of task(s) "
                               f"{wanted.tolist()}; tasks present: {present}")
-        return DomainData(self.states[mask], self.actions[mask], self.tasks[mask], self.domain)
+        return DomainData(self.states[mask], self.actions[mask], self.tasks[mask], self.domain,
+                          anchors=None if self.anchors is None else self.anchors[mask])
 
 
 class Normalizer:
@@ -148,6 +158,8 @@ def check_domain_data(data: DomainData, label: str, state_dim: int, action_dim: 
                           f"tasks 0..{num_tasks - 1}")
     if not (np.isfinite(data.states).all() and np.isfinite(data.actions).all()):
         raise XRobotError(f"{label}: states or actions contain NaN/inf")
+    if data.anchors is not None and not np.isfinite(data.anchors).all():
+        raise XRobotError(f"{label}: anchors contain NaN/inf")
     worst = float(np.abs(data.actions).max())
     if worst > 1.0 + 1e-6:
         # Decoders and action maps end in tanh: an action outside [-1, 1] can only be chased.

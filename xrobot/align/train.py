@@ -67,6 +67,7 @@ class _Tensors:
         self.states = torch.from_numpy(data.states).to(device)
         self.actions = torch.from_numpy(data.actions).to(device)
         self.tasks = torch.from_numpy(data.tasks).to(device)
+        self.anchors = None if data.anchors is None else torch.from_numpy(data.anchors).to(device)
 
 
 def _check_data(model: LatentPolicyModel, data: DomainData) -> None:
@@ -74,6 +75,20 @@ def _check_data(model: LatentPolicyModel, data: DomainData) -> None:
     if not 0 <= d < model.num_domains:
         raise XRobotError(f"data of domain {d} but the model has domains 0..{model.num_domains - 1}")
     check_domain_data(data, f"domain {d}", model.state_dims[d], model.action_dims[d], model.num_tasks)
+
+
+def _check_anchors(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig) -> int:
+    """The anchor size K every domain must share when ``cfg.anchor_weight > 0`` (else 0)."""
+    if cfg.anchor_weight == 0:
+        return 0
+    sizes = {d.domain: None if d.anchors is None else d.anchors.shape[1] for d in domains}
+    if None in sizes.values() or len(set(sizes.values())) != 1:
+        raise XRobotError(f"anchor_weight={cfg.anchor_weight} needs anchors of one size K in every "
+                          f"domain; got K per domain {sizes}")
+    k = next(iter(sizes.values()))
+    if k > model.cfg.latent_dim:
+        raise XRobotError(f"{k} anchor features do not fit in latent_dim={model.cfg.latent_dim}")
+    return k
 
 
 def _finish_epoch(history: History, row: dict, progress: Progress | None) -> None:
@@ -104,6 +119,10 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
          domains' latents (per task with ``task_conditioned_disc``), and the discriminator, still
          trained in 2., only measures.
 
+    With ``cfg.anchor_weight > 0`` the step's model loss also has ``anchor_weight * mean_d
+    ||z_d[:, :K] - anchors_d||^2`` (every domain's data must carry anchors of one size K; see
+    ``AlignConfig.anchor_weight``), reported as ``anchor_loss``.
+
     Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy, mmd_loss`` and
     ``bc_loss_domain<d>`` for each domain (``bc_loss`` is their mean), all means over the
     epoch's steps; accuracy is on each step's batch before the discriminator's update; the term
@@ -126,6 +145,8 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
                           f"0..{model.num_domains - 1}, got domains {ids}")
     for data in domains:
         _check_data(model, data)
+    anchor_dim = _check_anchors(model, domains, cfg)
+    metric_names = ALIGN_METRICS + (("anchor_loss",) if anchor_dim else ())
 
     device = resolve_device(cfg.device)
     seed_everything(cfg.seed)
@@ -155,7 +176,7 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     for epoch in range(done + 1, cfg.align_epochs + 1):
         start = time.perf_counter()
         # summed on device (one sync per epoch): ALIGN_METRICS, then each domain's BC loss
-        sums = torch.zeros(len(ALIGN_METRICS) + len(tensors), device=device)
+        sums = torch.zeros(len(metric_names) + len(tensors), device=device)
         for _ in range(steps):
             batch = [(t, torch.from_numpy(s.next()).to(device)) for t, s in zip(tensors, streams)]
             states = [t.states[i] for t, i in batch]
@@ -191,19 +212,25 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
                                  model.num_domains, model.num_tasks)
             align_term = adv if cfg.align_loss == "adversarial" else mmd
             loss = (bc if cfg.use_bc else 0.0) + cfg.lam * align_term
+            extra = []
+            if anchor_dim:  # the shared coordinates: z[:, :K] is each domain's anchor features
+                anchor = torch.stack([F.mse_loss(zd[:, :anchor_dim], t.anchors[i])
+                                      for zd, (t, i) in zip(z.split(per_domain), batch)]).mean()
+                loss = loss + cfg.anchor_weight * anchor
+                extra = [anchor.detach()]
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
 
             sums += torch.cat([torch.stack([bc.detach(), adv.detach(), d_loss.detach(),
-                                            discriminator_accuracy(logits, dom_ids), mmd.detach()]),
+                                            discriminator_accuracy(logits, dom_ids), mmd.detach(), *extra]),
                                bc_per_domain.detach()])
         means = (sums / steps).tolist()
-        per_domain_bc = {f"bc_loss_domain{t.domain}": v for t, v in zip(tensors, means[len(ALIGN_METRICS):])}
+        per_domain_bc = {f"bc_loss_domain{t.domain}": v for t, v in zip(tensors, means[len(metric_names):])}
         wall = time.perf_counter() - start
         samples = steps * per_domain * len(tensors)
         row = {"phase": "align", "epoch": epoch, "epochs": cfg.align_epochs,
-               **dict(zip(ALIGN_METRICS, means)), **per_domain_bc, "steps": steps, "samples": samples,
+               **dict(zip(metric_names, means)), **per_domain_bc, "steps": steps, "samples": samples,
                "wall_s": wall, "samples_per_s": samples / wall}
         _finish_epoch(history, row, None)
         if state_file is not None:  # before progress: an interrupt there keeps this epoch

@@ -18,7 +18,7 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["PROPRIO_KEYS", "OBJECT_KEYS", "StateLayout"]
+__all__ = ["PROPRIO_KEYS", "OBJECT_KEYS", "ANCHOR_KEY", "StateLayout"]
 
 PROPRIO_KEYS = (
     "robot0_joint_pos_cos",
@@ -30,6 +30,10 @@ PROPRIO_KEYS = (
     "robot0_gripper_qvel",
 )
 OBJECT_KEYS = ("cube_pos", "cube_quat", "gripper_to_cube_pos")
+#: The block every robot measures alike: the grip site's position in the world frame (the cube's
+#: positions are the same for every robot). The anchor of ``--anchor-weight``, and what
+#: ``xrobot diagnose`` reads out of the latents.
+ANCHOR_KEY = "robot0_eef_pos"
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from typing import Callable
 import numpy as np
 
 from xrobot.data.dataset import DemoArrays
+from xrobot.envs.layout import ANCHOR_KEY, OBJECT_KEYS
 from xrobot.errors import XRobotError
 
 __all__ = ["NEAR_CUBE", "fit_latent_probe", "gripper_belief", "action_error", "diagnose_run",
@@ -40,8 +41,8 @@ control steps of the approach and the grasp itself."""
 
 DIAGNOSIS_FILE = "diagnosis.json"
 
-EEF_KEY = "robot0_eef_pos"
-CUBE_OFFSET_KEY = "gripper_to_cube_pos"
+EEF_KEY = ANCHOR_KEY
+CUBE_OFFSET_KEY = OBJECT_KEYS[2]
 
 
 def fit_latent_probe(z: np.ndarray, y: np.ndarray, rng: np.random.Generator, seed: int = 0,
