@@ -115,7 +115,8 @@ class AlignConfig:
     ``w * mean_d ||z_d[:, :K] - anchor_d||^2``: the first ``K`` latent components are those
     features in every domain. Distribution matching alone leaves near-symmetries of the state
     distributions unresolved (``xrobot diagnose`` finds the target gripper's position read out of
-    its latents off by centimetres); the anchor pins the coordinates they share."""
+    its latents off by centimetres); the anchor pins the coordinates they share. With
+    ``tanh_components`` the latents lie in (-1, 1), so anchors should too."""
 
     seed: int = 0
     """Seed of weight initialisation (via seed_everything) and of batch sampling."""
