@@ -175,7 +175,7 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
 
     for epoch in range(done + 1, cfg.align_epochs + 1):
         start = time.perf_counter()
-        # summed on device (one sync per epoch): ALIGN_METRICS, then each domain's BC loss
+        # summed on device (one sync per epoch): metric_names, then each domain's BC loss
         sums = torch.zeros(len(metric_names) + len(tensors), device=device)
         for _ in range(steps):
             batch = [(t, torch.from_numpy(s.next()).to(device)) for t, s in zip(tensors, streams)]
