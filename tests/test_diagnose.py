@@ -112,9 +112,11 @@ def test_summary_row_of_a_diagnosis_without_target_task_demos():
 
 
 @pytest.mark.parametrize("bad", [0, -3])
-def test_diagnose_run_refuses_bad_demo_counts(bad, tmp_path):
+def test_diagnose_run_refuses_bad_demo_and_step_counts(bad, tmp_path):
     from xrobot.errors import XRobotError
     from xrobot.evaluate.diagnose import diagnose_run
 
     with pytest.raises(XRobotError, match=f"--demos must be >= 1, got {bad}"):
         diagnose_run(tmp_path, demos=bad)
+    with pytest.raises(XRobotError, match=f"--steps must be >= 1, got {bad}"):
+        diagnose_run(tmp_path, steps=bad)

@@ -184,6 +184,8 @@ def diagnose_run(run_dir: str | os.PathLike, demos: int = 100, seed: int = 0, st
 
     if demos < 1:
         raise XRobotError(f"--demos must be >= 1, got {demos}")
+    if steps < 1:  # an untrained probe would report its random init as the alignment
+        raise XRobotError(f"--steps must be >= 1, got {steps}")
     run = RunDir(run_dir)
     policy = run.load_policy()
     meta = policy.meta
