@@ -64,14 +64,17 @@ class Problem:
                 x = x + 0.15 * a + self.rng.normal(0, 0.02, 2).astype(np.float32)
         return np.array(xs, np.float32), np.array(acts, np.float32)
 
-    def data(self, d: int, tasks: list[int], n_traj: int = 60, anchored: bool = False) -> DomainData:
+    def data(self, d: int, tasks: list[int], n_traj: int = 60, anchored: bool = False,
+             same_actions: bool = False) -> DomainData:
         """``anchored``: with the latent position x itself as anchor features (what both domains
-        measure alike, as the robots' gripper position)."""
+        measure alike, as the robots' gripper position). ``same_actions``: domain 0's actions in
+        every domain (one kind of command, as both robots' OSC deltas)."""
         parts = [(self.rollouts(k, n_traj), k) for k in tasks]
         x = np.concatenate([p[0][0] for p in parts])
         a = np.concatenate([p[0][1] for p in parts])
         k = np.concatenate([np.full(len(p[0][0]), p[1]) for p in parts])
-        return DomainData(self.state(x, d), self.action(a, d), k, d, anchors=x if anchored else None)
+        return DomainData(self.state(x, d), self.action(a, 0 if same_actions else d), k, d,
+                          anchors=x if anchored else None)
 
 
 def small_cfg(**kw) -> AlignConfig:
@@ -379,7 +382,7 @@ def test_adversarial_loss_forms():
     ("align_loss", "wasserstein", "mmd"), ("adv_form", "wgan", "confusion"),
     ("hidden", 0, "hidden"), ("lam", -1.0, "lam"), ("lr", 0.0, "lr"),
     ("max_steps_per_epoch", 0, "max_steps_per_epoch"), ("align_epochs", -1, "align_epochs"),
-    ("anchor_weight", -1.0, "anchor_weight"),
+    ("anchor_weight", -1.0, "anchor_weight"), ("action_anchor_weight", -0.5, "action_anchor_weight"),
 ])
 def test_config_validation_names_the_field(field, value, needle):
     with pytest.raises(XRobotError) as err:
@@ -563,25 +566,30 @@ def _stop_after(epoch: int):
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(disc_grad_penalty=1.0, method="ours-s"),
-                                dict(align_loss="mmd", min_steps_per_epoch=9), dict(anchor_weight=0.5)])
+                                dict(align_loss="mmd", min_steps_per_epoch=9),
+                                dict(anchor_weight=0.5, action_anchor_weight=0.5)])
 def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
     from xrobot.align.state import ALIGN_STATE_FILE, saved_align_epochs
 
     strip = lambda h: {k: v for k, v in h.items() if k not in ("wall_s", "samples_per_s")}
+    # the action anchor needs one action size in both domains
+    action_dims = [2, 2] if kw.get("action_anchor_weight") else [2, 3]
     # unequal domains: the small one's sampler wraps mid-epoch
-    domains = tiny_problem(n=(200, 50), anchors=3 if kw.get("anchor_weight") else 0)
+    domains = tiny_problem(action_dims=action_dims, n=(200, 50), anchors=3 if kw.get("anchor_weight") else 0)
     cfg = tiny_cfg(align_epochs=4, **kw)
     straight, h_straight = trained_tiny(cfg, domains)
+    if kw.get("action_anchor_weight"):
+        assert len(h_straight["action_anchor_loss"]) == 4
 
     state = tmp_path / ALIGN_STATE_FILE
     seed_everything(cfg.seed)
-    first = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    first = LatentPolicyModel([4, 5], action_dims, 4, cfg)
     with pytest.raises(_Interrupt):
         align(first, domains, cfg, progress=_stop_after(2), state_file=state)
     assert state.exists() and saved_align_epochs(state) == 2
     # a fresh process would build a fresh model: its weights are overwritten by the state's
     seed_everything(cfg.seed + 99)
-    resumed = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    resumed = LatentPolicyModel([4, 5], action_dims, 4, cfg)
     seen = []
     h_resumed = align(resumed, domains, cfg, progress=lambda r: seen.append(r["epoch"]), state_file=state)
     assert seen == [3, 4]  # epochs 1-2 are not trained again
@@ -589,7 +597,7 @@ def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
     assert all(torch.equal(w1[k], w2[k]) for k in w1)
     assert strip(h_straight) == strip(h_resumed)
     # a finished alignment's state resumes to the same model without training
-    again = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    again = LatentPolicyModel([4, 5], action_dims, 4, cfg)
     align(again, domains, cfg, progress=lambda r: seen.append(r["epoch"]), state_file=state)
     assert seen == [3, 4] and all(torch.equal(w1[k], v) for k, v in weights(again).items())
 
@@ -693,6 +701,54 @@ def test_anchor_needs_anchors_of_one_size_that_fit_the_latent():
     np.testing.assert_array_equal(sel.anchors, d.anchors[d.tasks == 1])
     assert "anchor_loss" not in align(LatentPolicyModel([4, 5], [2, 3], 4, tiny_cfg()), tiny_problem(anchors=2),
                                       tiny_cfg())
+
+
+# -- the shared-action anchor (AlignConfig.action_anchor_weight) -----------------------------------
+
+def _latent_action_error(model, domains) -> list[float]:
+    """Per domain: mean squared distance of a_z[:, :A] from the domain's own action."""
+    with torch.no_grad():
+        return [float(((model.policy(model.encode(torch.from_numpy(d.states), d.domain),
+                                     torch.from_numpy(d.tasks))[:, :d.action_dim].numpy() - d.actions) ** 2).mean())
+                for d in domains]
+
+
+def test_action_anchor_writes_the_command_in_the_first_latent_action_components():
+    problem = Problem()
+    domains = [problem.data(d, PROXY, n_traj=20, same_actions=True) for d in (0, 1)]
+    norms = fit_normalizers(domains)
+    domains = [n.apply(d) for n, d in zip(norms, domains)]
+    source_target = norms[0].apply(problem.data(0, [TARGET], n_traj=20))
+    errors, hists, adapted = {}, {}, {}
+    for w in (0.0, 1.0):
+        cfg = small_cfg(method="ours-s", action_anchor_weight=w, align_epochs=10, adapt_epochs=20,
+                        min_steps_per_epoch=25)
+        seed_everything(0)
+        model = LatentPolicyModel([4, 5], [2, 2], 9, cfg)
+        hists[w] = align(model, domains, cfg)
+        errors[w] = _latent_action_error(model, domains)
+        adapted[w] = adapt(model, source_target, cfg)
+        errors[w].append(_latent_action_error(model, [source_target])[0])
+    assert "action_anchor_loss" not in hists[0.0] and "action_anchor_loss" not in adapted[0.0]
+    assert len(hists[1.0]["action_anchor_loss"]) == 10 and len(adapted[1.0]["action_anchor_loss"]) == 20
+    var = float(np.concatenate([d.actions for d in domains]).var())
+    # both domains' latent actions carry their command, in alignment and after adaptation on the
+    # source's target task (measured 0.14-0.15 x var); without the anchor the latent action is in
+    # coordinates of its own (4-7 x var)
+    assert max(errors[1.0]) < 0.25 * var and min(errors[0.0]) > var
+
+
+def test_action_anchor_needs_one_action_size_that_fits_the_latent_action():
+    cfg = tiny_cfg(action_anchor_weight=1.0)
+    model = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
+    with pytest.raises(XRobotError, match=r"needs actions of one size in every domain \(the same command\); "
+                                          r"got action sizes per domain \{0: 2, 1: 3\}"):
+        align(model, tiny_problem(), cfg)
+    wide = tiny_problem(action_dims=(9, 9))
+    with pytest.raises(XRobotError, match=r"9 action components do not fit in the latent action \(latent_dim=8\)"):
+        align(LatentPolicyModel([4, 5], [9, 9], 4, cfg), wide, cfg)
+    with pytest.raises(XRobotError, match="9 action components do not fit"):
+        adapt(LatentPolicyModel([4, 5], [9, 9], 4, cfg), wide[0], cfg)
 
 
 def test_data_fingerprint_covers_anchors_and_is_unchanged_without_them():

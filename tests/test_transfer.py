@@ -185,6 +185,8 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
     ({"proxy_tasks_used": "3,4", "target_task": 4}, "subset of the tasks other than the target task 4"),
     ({"anchor_weight": -1.0}, "--anchor-weight must be >= 0, got -1.0"),
     ({"anchor_weight": 1.0, "method": "gama"}, "GAMA has none .valid methods with an anchor: ours, ours-s"),
+    ({"action_anchor_weight": -2.0}, "--action-anchor-weight must be >= 0, got -2.0"),
+    ({"action_anchor_weight": 1.0, "method": "gama"}, "--action-anchor-weight shapes .* GAMA has none"),
 ])
 def test_bad_input(kwargs, match, tmp_path):
     with pytest.raises(XRobotError, match=match):
@@ -209,9 +211,9 @@ def test_demo_file_of_other_controller_is_refused(tiny_run, tmp_path):
 
 @pytest.mark.parametrize("kwargs", [{"method": "gama", "source_episodes": 1},
                                     {"align_loss": "mmd", "use_bc": False, "proxy_tasks_used": [0, 8],
-                                     "anchor_weight": 1.0}])
+                                     "anchor_weight": 1.0, "action_anchor_weight": 1.0}])
 def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
-    """GAMA and the MMD / no-BC / fewer-proxy-task / anchored variants write the same run directory."""
+    """GAMA and the MMD / no-BC / fewer-proxy-task / both-anchors variants write the same run directory."""
     cfg, _ = tiny_run
     run_cfg = TransferConfig(data_dir=cfg.data_dir, out=str(tmp_path / "r"), **{**TINY, "video": 0, "episodes": 1},
                              **kwargs)
@@ -224,6 +226,9 @@ def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
         assert metrics["phases"]["data"]["samples"]["tgt_proxy"] < 2 * 3 * 150
     if kwargs.get("anchor_weight"):  # both robots' gripper positions pulled into z[:, :3]
         assert len(metrics["phases"]["align"]["history"]["anchor_loss"]) == TINY["align_epochs"]
+    if kwargs.get("action_anchor_weight"):  # both robots' commands pulled into a_z[:, :4], both phases
+        assert len(metrics["phases"]["align"]["history"]["action_anchor_loss"]) == TINY["align_epochs"]
+        assert len(metrics["phases"]["adapt"]["history"]["action_anchor_loss"]) == TINY["adapt_epochs"]
     if kwargs.get("source_episodes"):  # the reference evaluation on the source robot
         assert metrics["source_evaluation"]["robot"] == "Sawyer"
         assert metrics["source_evaluation"]["num_episodes"] == 1

@@ -94,6 +94,9 @@ def _add_transfer(sub) -> None:
     p.add_argument("--anchor-weight", type=float, default=0.0, metavar="W",
                    help="pull the first latent components to the gripper's world position in both robots "
                         "(not in the paper; default 0)")
+    p.add_argument("--action-anchor-weight", type=float, default=0.0, metavar="W",
+                   help="pull the first latent-action components to the robot's own command in both robots "
+                        "(not in the paper; default 0)")
     p.add_argument("--no-bc", action="store_true", help="alignment without BC (adversarial only)")
     p.add_argument("--proxy-tasks", default=None, help="proxy tasks for alignment (default: all others)")
     p.add_argument("--align-from", default=None, metavar="RUN_DIR",
@@ -119,7 +122,7 @@ def _cmd_transfer(args) -> int:
                          preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
                          threads=args.threads, align_loss=args.align_loss, adv_form=args.adv_form,
                          disc_grad_penalty=args.disc_grad_penalty, anchor_weight=args.anchor_weight,
-                         use_bc=not args.no_bc,
+                         action_anchor_weight=args.action_anchor_weight, use_bc=not args.no_bc,
                          proxy_tasks_used=args.proxy_tasks, align_from=args.align_from,
                          source_episodes=args.source_episodes,
                          progress=not args.no_progress, **base)

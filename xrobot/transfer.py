@@ -103,6 +103,12 @@ class TransferConfig:
     paper): the first three latent components are pulled to the gripper's world position
     (``robot0_eef_pos``) in both robots, standardised by statistics pooled over both robots'
     proxy-task demos (one map for both, so equal positions get equal anchors)."""
+    action_anchor_weight: float = 0.0
+    """Weight of the shared-action anchor (``xrobot.align.AlignConfig.action_anchor_weight``; 0:
+    the paper): in both phases the first latent-action components are pulled to the robot's own
+    action. Both robots take the same command (the OSC controller's position delta, in the world
+    frame, and the gripper command: their demo actions correlate 0.93-0.98 with the gripper's
+    displacement per axis), so equal commands get equal latent actions."""
     use_bc: bool = True
     """BC during alignment; False is the adversarial-only ablation (paper Table 4)."""
     proxy_tasks_used: list[int] | None = None
@@ -143,11 +149,13 @@ class TransferConfig:
                                   f"the tasks other than the target task {self.target_task}")
         if self.lam < 0:
             raise XRobotError(f"--lam must be >= 0, got {self.lam}")
-        if self.anchor_weight < 0:
-            raise XRobotError(f"--anchor-weight must be >= 0, got {self.anchor_weight}")
-        if self.anchor_weight > 0 and self.method == "gama":
-            raise XRobotError("--anchor-weight shapes the shared latent space of ours / ours-s; GAMA has none "
-                              "(valid methods with an anchor: ours, ours-s)")
+        for flag, weight in (("--anchor-weight", self.anchor_weight),
+                             ("--action-anchor-weight", self.action_anchor_weight)):
+            if weight < 0:
+                raise XRobotError(f"{flag} must be >= 0, got {weight}")
+            if weight > 0 and self.method == "gama":
+                raise XRobotError(f"{flag} shapes the shared latent space of ours / ours-s; GAMA has none "
+                                  "(valid methods with an anchor: ours, ours-s)")
         if self.align_from is not None:
             self._adopt_alignment_tasks()
         if self.out is None:
@@ -205,6 +213,7 @@ class TransferConfig:
         return AlignConfig.preset(self.preset, method=self.method, align_loss=self.align_loss,
                                   adv_form=self.adv_form, disc_grad_penalty=self.disc_grad_penalty,
                                   anchor_weight=self.anchor_weight,
+                                  action_anchor_weight=self.action_anchor_weight,
                                   use_bc=self.use_bc, **self._epoch_overrides()).validate()
 
 

@@ -118,6 +118,18 @@ class AlignConfig:
     its latents off by centimetres); the anchor pins the coordinates they share. With
     ``tanh_components`` the latents lie in (-1, 1), so anchors should too."""
 
+    action_anchor_weight: float = 0.0
+    """Weight of the shared-action anchor (not in the paper; 0 is the paper's objective). With
+    ``w > 0`` every domain's actions must be the same kind of command, of one size ``A`` (the
+    robots' OSC position deltas, in the world frame both controllers share, and the gripper
+    command), and both phases add ``w * mean_d ||a_z_d[:, :A] - a_d||^2``: the first ``A``
+    latent-action components are the action itself in every domain, so every decoder reads the
+    command where the common policy writes it. The state anchor fixes where the target robot's
+    latent *state* lies; what it leaves is each decoder's own reading of the latent action,
+    learnt on its proxy tasks only (on the corner task nearest the robot, the UR5e's decoded
+    actions were biased +0.049 in x, in action units, against the Sawyer's +0.010:
+    scripts/RESULTS.md, part O)."""
+
     seed: int = 0
     """Seed of weight initialisation (via seed_everything) and of batch sampling."""
 
@@ -177,6 +189,8 @@ class AlignConfig:
             raise XRobotError(f"disc_grad_penalty must be a number >= 0, got {self.disc_grad_penalty!r}")
         if not (isinstance(self.anchor_weight, (int, float)) and self.anchor_weight >= 0):
             raise XRobotError(f"anchor_weight must be a number >= 0, got {self.anchor_weight!r}")
+        if not (isinstance(self.action_anchor_weight, (int, float)) and self.action_anchor_weight >= 0):
+            raise XRobotError(f"action_anchor_weight must be a number >= 0, got {self.action_anchor_weight!r}")
         if not self.lr > 0:
             raise XRobotError(f"lr must be > 0, got {self.lr!r}")
         if not self.use_bc and self.lam == 0:

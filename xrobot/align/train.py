@@ -91,6 +91,26 @@ def _check_anchors(model: LatentPolicyModel, domains: list[DomainData], cfg: Ali
     return k
 
 
+def _check_action_anchor(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig) -> int:
+    """The action size A every domain must share when ``cfg.action_anchor_weight > 0`` (else 0)."""
+    if cfg.action_anchor_weight == 0:
+        return 0
+    sizes = {d.domain: d.action_dim for d in domains}
+    if len(set(sizes.values())) != 1:
+        raise XRobotError(f"action_anchor_weight={cfg.action_anchor_weight} needs actions of one size in every "
+                          f"domain (the same command); got action sizes per domain {sizes}")
+    a = next(iter(sizes.values()))
+    if a > model.cfg.latent_dim:
+        raise XRobotError(f"{a} action components do not fit in the latent action (latent_dim="
+                          f"{model.cfg.latent_dim})")
+    return a
+
+
+def _action_anchor_loss(az: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """``||a_z[:, :A] - a||^2`` averaged: the latent action's first components are the action."""
+    return F.mse_loss(az[:, :actions.shape[1]], actions)
+
+
 def _finish_epoch(history: History, row: dict, progress: Progress | None) -> None:
     for key, value in row.items():
         if key != "phase":
@@ -121,7 +141,9 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
 
     With ``cfg.anchor_weight > 0`` the step's model loss also has ``anchor_weight * mean_d
     ||z_d[:, :K] - anchors_d||^2`` (every domain's data must carry anchors of one size K; see
-    ``AlignConfig.anchor_weight``), reported as ``anchor_loss``.
+    ``AlignConfig.anchor_weight``), reported as ``anchor_loss``; with ``cfg.action_anchor_weight
+    > 0``, ``action_anchor_weight * mean_d ||a_z_d[:, :A] - a_d||^2`` (every domain's actions of
+    one size A; ``AlignConfig.action_anchor_weight``), reported as ``action_anchor_loss``.
 
     Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy, mmd_loss`` and
     ``bc_loss_domain<d>`` for each domain (``bc_loss`` is their mean), all means over the
@@ -146,7 +168,9 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     for data in domains:
         _check_data(model, data)
     anchor_dim = _check_anchors(model, domains, cfg)
-    metric_names = ALIGN_METRICS + (("anchor_loss",) if anchor_dim else ())
+    action_anchored = _check_action_anchor(model, domains, cfg) > 0
+    metric_names = (ALIGN_METRICS + (("anchor_loss",) if anchor_dim else ())
+                    + (("action_anchor_loss",) if action_anchored else ()))
 
     device = resolve_device(cfg.device)
     seed_everything(cfg.seed)
@@ -217,7 +241,12 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
                 anchor = torch.stack([F.mse_loss(zd[:, :anchor_dim], t.anchors[i])
                                       for zd, (t, i) in zip(z.split(per_domain), batch)]).mean()
                 loss = loss + cfg.anchor_weight * anchor
-                extra = [anchor.detach()]
+                extra.append(anchor.detach())
+            if action_anchored:  # the shared command: a_z[:, :A] is each domain's action
+                action_anchor = torch.stack([_action_anchor_loss(a, t.actions[i])
+                                             for a, (t, i) in zip(az, batch)]).mean()
+                loss = loss + cfg.action_anchor_weight * action_anchor
+                extra.append(action_anchor.detach())
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -252,13 +281,16 @@ def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None 
     once for the whole dataset instead of at every step.
 
     One epoch is one pass over the data in batches of ``batch_size`` (capped by
-    ``max_steps_per_epoch``, raised to ``min_steps_per_epoch``). Returns per-epoch ``bc_loss,
-    steps, samples, wall_s, samples_per_s``.
+    ``max_steps_per_epoch``, raised to ``min_steps_per_epoch``). With ``cfg.action_anchor_weight
+    > 0`` the loss also has alignment's action anchor (the policy keeps writing the command where
+    every decoder reads it), reported as ``action_anchor_loss``. Returns per-epoch ``bc_loss,
+    [action_anchor_loss,] steps, samples, wall_s, samples_per_s``.
     """
     cfg = (cfg or model.cfg).validate()
     cfg.check_architecture(model.cfg)
     data = source.select_tasks(task) if task is not None else source
     _check_data(model, data)
+    action_anchored = _check_action_anchor(model, [data], cfg) > 0
 
     device = resolve_device(cfg.device)
     seed_everything(cfg.seed)
@@ -278,19 +310,25 @@ def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None 
             z_all = torch.cat([model.encode(s, t.domain) for s in t.states.split(8192)])
         for epoch in range(1, cfg.adapt_epochs + 1):
             start = time.perf_counter()
-            total = torch.zeros((), device=device)
+            total = torch.zeros(2, device=device)  # BC loss, action-anchor loss
             for _ in range(steps):
                 i = torch.from_numpy(stream.next()).to(device)
-                pred = model.decode(model.policy(z_all[i], t.tasks[i]), t.domain, t.states[i])
-                loss = bc_loss(pred, t.actions[i])
+                az = model.policy(z_all[i], t.tasks[i])
+                bc = bc_loss(model.decode(az, t.domain, t.states[i]), t.actions[i])
+                loss = bc
+                if action_anchored:
+                    action_anchor = _action_anchor_loss(az, t.actions[i])
+                    loss = bc + cfg.action_anchor_weight * action_anchor
+                    total[1] += action_anchor.detach()
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
-                total += loss.detach()
+                total[0] += bc.detach()
             wall = time.perf_counter() - start
-            row = {"phase": "adapt", "epoch": epoch, "epochs": cfg.adapt_epochs,
-                   "bc_loss": (total / steps).item(), "steps": steps, "samples": steps * batch,
-                   "wall_s": wall, "samples_per_s": steps * batch / wall}
+            means = (total / steps).tolist()
+            row = {"phase": "adapt", "epoch": epoch, "epochs": cfg.adapt_epochs, "bc_loss": means[0],
+                   **({"action_anchor_loss": means[1]} if action_anchored else {}),
+                   "steps": steps, "samples": steps * batch, "wall_s": wall, "samples_per_s": steps * batch / wall}
             _finish_epoch(history, row, progress)
     model.train()
     return history
