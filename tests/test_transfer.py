@@ -229,6 +229,9 @@ def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
     if kwargs.get("action_anchor_weight"):  # both robots' commands pulled into a_z[:, :4], both phases
         assert len(metrics["phases"]["align"]["history"]["action_anchor_loss"]) == TINY["align_epochs"]
         assert len(metrics["phases"]["adapt"]["history"]["action_anchor_loss"]) == TINY["adapt_epochs"]
+        assert all(f"{phase}: {name} loss" in run.report.read_text()
+                   for phase, name in (("alignment", "gripper-position anchor"), ("alignment", "action anchor"),
+                                       ("adaptation", "action anchor")))
     if kwargs.get("source_episodes"):  # the reference evaluation on the source robot
         assert metrics["source_evaluation"]["robot"] == "Sawyer"
         assert metrics["source_evaluation"]["num_episodes"] == 1

@@ -470,13 +470,17 @@ def _charts(metrics: dict) -> list[tuple[str, dict]]:
     # one chart per curve: the losses live on very different scales
     for key, title in (("bc_loss", "alignment: BC loss"), ("adv_loss", "alignment: adversarial loss"),
                        ("disc_loss", "alignment: discriminator loss"),
-                       ("disc_accuracy", "alignment: discriminator accuracy")):
+                       ("disc_accuracy", "alignment: discriminator accuracy"),
+                       ("anchor_loss", "alignment: gripper-position anchor loss"),
+                       ("action_anchor_loss", "alignment: action anchor loss")):
         if key in align_h:
             # the BC chart also shows each domain's share (bc_loss_domain0 = source robot)
             out.append((title, {k: v for k, v in align_h.items() if k == key or
                                 (key == "bc_loss" and k.startswith("bc_loss_domain"))}))
     if "bc_loss" in adapt_h:
         out.append(("adaptation: BC loss", {"bc_loss": adapt_h["bc_loss"]}))
+    if "action_anchor_loss" in adapt_h:
+        out.append(("adaptation: action anchor loss", {"action_anchor_loss": adapt_h["action_anchor_loss"]}))
     return out
 
 
