@@ -128,7 +128,8 @@ class AlignConfig:
     latent *state* lies; what it leaves is each decoder's own reading of the latent action,
     learnt on its proxy tasks only (on the corner task nearest the robot, the UR5e's decoded
     actions were biased +0.049 in x, in action units, against the Sawyer's +0.010:
-    scripts/RESULTS.md, part O)."""
+    scripts/RESULTS.md, part O). Measured (part Q): it fixes that corner and costs on the other
+    target positions, 0.75 +- 0.16 over six cells against 0.81 +- 0.27 without it."""
 
     seed: int = 0
     """Seed of weight initialisation (via seed_everything) and of batch sampling."""
