@@ -187,6 +187,8 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
     ({"anchor_weight": 1.0, "method": "gama"}, "GAMA has none .valid methods with an anchor: ours, ours-s"),
     ({"action_anchor_weight": -2.0}, "--action-anchor-weight must be >= 0, got -2.0"),
     ({"action_anchor_weight": 1.0, "method": "gama"}, "--action-anchor-weight shapes .* GAMA has none"),
+    ({"action_anchor_weight": 1.0, "controller": "joint"}, "needs one command for both robots: --controller osc .* "
+                                                           "got --controller joint"),
 ])
 def test_bad_input(kwargs, match, tmp_path):
     with pytest.raises(XRobotError, match=match):

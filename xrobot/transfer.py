@@ -156,6 +156,10 @@ class TransferConfig:
             if weight > 0 and self.method == "gama":
                 raise XRobotError(f"{flag} shapes the shared latent space of ours / ours-s; GAMA has none "
                                   "(valid methods with an anchor: ours, ours-s)")
+        if self.action_anchor_weight > 0 and self.controller != "osc":
+            # joint-position deltas differ in size and meaning per robot (7 Sawyer, 6 UR5e joints)
+            raise XRobotError(f"--action-anchor-weight needs one command for both robots: --controller osc "
+                              f"(its position delta and gripper command), got --controller {self.controller}")
         if self.align_from is not None:
             self._adopt_alignment_tasks()
         if self.out is None:
