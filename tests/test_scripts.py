@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from xrobot.transfer import TransferConfig
@@ -292,3 +293,38 @@ def test_outcomes_script_counts_every_evaluation_of_the_runs(tmp_path, capsys):
     assert "| **all** | UR5e | 2 |" in text and "1 evaluation(s) without the episode measures skipped" in text
     assert _load("outcomes").main([str(tmp_path / "nope")]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def test_action_frames_recovers_a_known_gain_and_skips_each_demos_last_step(monkeypatch, capsys):
+    """Synthetic demos where the gripper moves exactly ``gain * action`` per step: the script must
+    report correlation 1 and that gain per axis. The last step of each demo (whose next state
+    repeats the state) would break both if it were counted."""
+    from xrobot.data import DemoArrays
+    from xrobot.envs.layout import ANCHOR_KEY, StateLayout
+
+    frames = _load("action_frames")
+    rng = np.random.default_rng(0)
+    gains = np.array([0.010, 0.012, 0.008])  # metres per unit of action
+    layout = StateLayout(("robot0_joint_pos_cos", ANCHOR_KEY), (2, 3))
+    states, next_states, actions, starts = [], [], [], []
+    for length in (7, 11, 5):
+        a = rng.uniform(-1, 1, size=(length, 4))
+        eef = np.concatenate([np.zeros((1, 3)), np.cumsum(gains * a[:-1, :3], axis=0)])
+        s = np.concatenate([rng.normal(size=(length, 2)), eef], axis=1)
+        starts.append(sum(len(x) for x in states))
+        states.append(s)
+        next_states.append(np.concatenate([s[1:], s[-1:]]))
+        actions.append(a)
+    demos = DemoArrays(np.concatenate(states), np.concatenate(actions), np.zeros(23, dtype=np.int64),
+                       np.concatenate(next_states), np.array(starts), layout, "Sawyer", "osc")
+    monkeypatch.setattr(frames, "load_demo_arrays", lambda path, tasks: demos)
+
+    rows = frames.action_frame_rows("unused.hdf5", None)
+    assert [r["axis"] for r in rows] == ["x", "y", "z"]
+    assert all(r["steps"] == 23 - 3 and r["demos"] == 3 for r in rows)
+    np.testing.assert_allclose([r["corr"] for r in rows], 1.0, atol=1e-9)
+    np.testing.assert_allclose([r["gain_mm"] for r in rows], 1000 * gains, rtol=1e-9)
+    assert frames.main(["unused.hdf5", "--tasks", "1,3"]) == 0
+    assert "| Sawyer | osc | y | 3 | 20 | 1.000 |" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        frames.main(["unused.hdf5", "--tasks", "one"])
