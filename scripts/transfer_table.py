@@ -47,6 +47,13 @@ TABLES = {
     "proxy-tasks": ["ours-s", "ours-s:proxy_tasks_used=[1,3,5,7]",
                     "ours-s:proxy_tasks_used=[1,7]"],  # Fig. 9-10; mid-edge tasks: no target task 0/4/8
     "demos": ["ours-s:demos=600", "ours-s:demos=300", "ours-s:demos=100"],            # Fig. 11
+    # beyond the paper (RESULTS parts H, O-S): the R1 penalty, the gripper-position anchor, the
+    # shared-command anchor, each added to the one before, then `ours` with all three
+    "extensions": ["ours-s:lam=0.5",
+                   "ours-s:lam=0.5,disc_grad_penalty=1",
+                   "ours-s:lam=0.5,disc_grad_penalty=1,anchor_weight=1",
+                   "ours-s:lam=0.5,disc_grad_penalty=1,anchor_weight=1,action_anchor_weight=1",
+                   "ours:lam=0.5,disc_grad_penalty=1,anchor_weight=1,action_anchor_weight=1"],
 }
 
 

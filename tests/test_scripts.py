@@ -32,7 +32,7 @@ def test_variants_parse_lists_booleans_and_strings():
 
 
 @pytest.mark.parametrize("name", ["table7", "lambda", "bc", "task-conditioning", "align-loss",
-                                  "proxy-tasks", "demos"])
+                                  "proxy-tasks", "demos", "extensions"])
 def test_every_preset_table_is_a_valid_config_for_the_paper_target_tasks(name):
     table = _load("transfer_table")
     for variant in table.TABLES[name]:
