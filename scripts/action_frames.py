@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from xrobot.data import load_demo_arrays  # noqa: E402
 from xrobot.envs.layout import ANCHOR_KEY  # noqa: E402
+from xrobot.errors import XRobotError  # noqa: E402
 
 AXES = ("x", "y", "z")
 
@@ -38,6 +39,10 @@ AXES = ("x", "y", "z")
 def action_frame_rows(path: str, tasks: list[int] | None) -> list[dict]:
     """One row per position axis of the demos in ``path``: correlation, spreads and gain."""
     demos = load_demo_arrays(path, tasks=tasks)
+    if demos.controller != "osc":
+        # joint-position deltas have one component per joint, not a world-frame axis
+        raise XRobotError(f"{path!r} was collected with controller {demos.controller!r}; only 'osc' "
+                          "demos command the gripper's position (valid: osc)")
     eef = demos.layout.slices()[ANCHOR_KEY]
     displacement = demos.next_states[:, eef] - demos.states[:, eef]
     last_steps = np.append(demos.episode_starts[1:], len(demos)) - 1
@@ -76,7 +81,11 @@ def main(argv=None) -> int:
         tasks = [int(t) for t in args.tasks.split(",")] if args.tasks else None
     except ValueError:
         p.error(f"--tasks must be comma-separated integers, got {args.tasks!r}")
-    rows = [row for path in args.files for row in action_frame_rows(path, tasks)]
+    try:
+        rows = [row for path in args.files for row in action_frame_rows(path, tasks)]
+    except (XRobotError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     text = markdown(rows, tasks)
     print(text, end="")
     if args.out:

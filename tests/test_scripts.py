@@ -328,3 +328,9 @@ def test_action_frames_recovers_a_known_gain_and_skips_each_demos_last_step(monk
     assert "| Sawyer | osc | y | 3 | 20 | 1.000 |" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         frames.main(["unused.hdf5", "--tasks", "one"])
+
+    joint = DemoArrays(*[getattr(demos, f) for f in ("states", "actions", "tasks", "next_states",
+                                                      "episode_starts", "layout", "robot")], "joint")
+    monkeypatch.setattr(frames, "load_demo_arrays", lambda path, tasks: joint)
+    assert frames.main(["joint.hdf5"]) == 2
+    assert "controller 'joint'" in capsys.readouterr().err
