@@ -86,6 +86,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     t.add_argument("--batch-size", type=int, default=None, help="batch size (default: the preset's)")
     t.add_argument("--width", type=int, default=None, help="hidden width = latent size (default: the preset's)")
     t.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the goal id")
+    t.add_argument("--no-bc", action="store_true",
+                   help="align with the adversarial term alone (paper Table 4; ours / ours-s only)")
     t.add_argument("--disc-grad-penalty", type=float, default=0.0, metavar="GAMMA",
                    help="weight of an R1 gradient penalty on the discriminator (default 0, the paper's objective)")
     t.add_argument("--align-from", default=None, metavar="RUN_DIR",
@@ -169,7 +171,7 @@ def _cmd_transfer(args) -> int:
                              target_goal=args.target_goal, lam=args.lam, seed=args.seed, out=args.out,
                              data_dir=args.data_dir, expert_noise=args.expert_noise,
                              device=args.device, threads=args.threads,
-                             preset=args.preset, task_conditioned_disc=not args.no_task_conditioning,
+                             preset=args.preset, task_conditioned_disc=not args.no_task_conditioning, use_bc=not args.no_bc,
                              disc_grad_penalty=args.disc_grad_penalty, align_from=args.align_from,
                              compare_no_adv=args.compare_no_adv, score=not args.no_score,
                              picture=not args.no_picture, embedding=args.embedding,

@@ -100,6 +100,10 @@ class MazeTransferConfig:
     width: int | None = None
     """Override the preset's hidden width and latent size (e.g. 256 for Maze-D on a CPU)."""
     task_conditioned_disc: bool = True
+    """Feed the goal id to the discriminator (paper B.3); False is Table 5's "w/o task" column."""
+    use_bc: bool = True
+    """Align with the BC term; False aligns with the adversarial term alone (paper Table 4).
+    ``ours`` / ``ours-s`` only: GAMA's maps always train against its proxy demos."""
     disc_grad_penalty: float = 0.0
     """R1 gradient penalty weight on the discriminator (``xrobot.align.AlignConfig``); 0: the paper."""
     score: bool = True
@@ -143,13 +147,22 @@ class MazeTransferConfig:
             raise XRobotError("--source-episodes and --video must be >= 0")
         if not self.lam >= 0:
             raise XRobotError(f"--lam must be >= 0, got {self.lam}")
+        if not self.use_bc and self.method == "gama":
+            raise XRobotError("use_bc=False (--no-bc) is an ablation of ours / ours-s; GAMA's maps have no "
+                              "BC term to drop")
+        if not self.use_bc and self.lam == 0:
+            raise XRobotError("use_bc=False (--no-bc) with lam=0 leaves nothing to align; set --lam > 0")
+        if not self.use_bc and self.compare_no_adv:
+            raise XRobotError("--compare-no-adv aligns a lam=0 twin, which needs the BC term; drop --no-bc "
+                              "or --compare-no-adv")
         if self.embedding not in ("tsne", "pca"):
             raise bad_choice("embedding", self.embedding, ("tsne", "pca"))
         if self.align_from is not None:
             self._check_alignment()
         if self.out is None:
+            ablations = ("" if self.use_bc else "_nobc") + ("" if self.task_conditioned_disc else "_notask")
             self.out = str(Path("runs") / "maze" / (f"{self.setting}_{self.maze}_{self.method}_lam{self.lam:g}"
-                                                    f"_goal{self.target_goal}_seed{self.seed}"))
+                                                    f"{ablations}_goal{self.target_goal}_seed{self.seed}"))
         return self
 
     @property
@@ -173,7 +186,7 @@ class MazeTransferConfig:
         overrides = dict(method="ours" if self.method == "gama" else self.method,
                          lam=self.lam if lam is None else lam, seed=self.seed,
                          device=self.device, task_conditioned_disc=self.task_conditioned_disc,
-                         disc_grad_penalty=self.disc_grad_penalty,
+                         use_bc=self.use_bc, disc_grad_penalty=self.disc_grad_penalty,
                          max_steps_per_epoch=self.max_steps_per_epoch,
                          min_steps_per_epoch=self.min_steps_per_epoch)
         if self.align_epochs is not None:
@@ -446,7 +459,9 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
     cell = tuple(cell_of(maze, goal)) if maze and isinstance(goal, int) else "?"
     rows = [("setting", f"{st.get('key')} ({st.get('title')}), {maze}: "
                         f"{st.get('source', {}).get('name')} -> {st.get('target', {}).get('name')}"),
-            ("method", cfg.get("method")), ("lambda", cfg.get("lam")),
+            ("method", f"{cfg.get('method')}" + ("" if cfg.get("use_bc", True) else " (no BC)") +
+             ("" if cfg.get("task_conditioned_disc", True) else " (discriminator w/o task)")),
+            ("lambda", cfg.get("lam")),
             ("target goal", f"{goal} {cell}"), ("seed", cfg.get("seed")),
             ("demos per goal per domain", cfg.get("demos"))]
     if ev:

@@ -8,6 +8,13 @@ seed) is one run directory under ``--runs-dir``; complete runs are reused, other
 
 ``--max-runs`` / ``--time-budget`` stop after that many new runs / seconds, so a long table is
 built by rerunning the same command; the tables are rewritten after every run.
+
+``--table`` picks one of the paper's ablations instead (its settings, mazes and variants unless
+``--settings`` / ``--mazes`` are given); a variant with the defaults shares its run with Table 2:
+
+    python scripts/maze_table.py --table lambda --seeds 0,1,2              # Table 3 (ours-s, lambda)
+    python scripts/maze_table.py --table bc --seeds 0,1,2                  # Table 4 (no BC)
+    python scripts/maze_table.py --table task-conditioning --seeds 0,1,2   # Table 5
 """
 
 from __future__ import annotations
@@ -45,12 +52,85 @@ PAPER_T1 = {
 }
 METHODS = ("ours", "ours-s", "gama")
 
+#: A table column: (label, method, MazeTransferConfig overrides). Table 2's are the bare methods.
+Variant = tuple[str, str, dict]
+LAMBDAS = (0.0, 0.1, 0.5, 2.0, 10.0)
+#: ``--table NAME`` (the paper's ablations; all on the maze settings): title, settings, mazes,
+#: variants and the paper's (mean, std) per (setting, maze) and variant label.
+ABLATIONS: dict[str, dict] = {
+    "lambda": {
+        "title": "Table 3: `ours-s` success rate against the adversarial weight lambda",
+        "protocol": "paper: one fixed goal, three runs",
+        "settings": "O,OA,D,MR", "mazes": "medium",
+        "variants": [(f"lam={lam:g}", "ours-s", {"lam": lam}) for lam in LAMBDAS],
+        "paper": {
+            ("O", "medium"): dict(zip((f"lam={x:g}" for x in LAMBDAS), (
+                (1.00, 0.00), (0.67, 0.40), (0.67, 0.40), (0.07, 0.09), (0.53, 0.33)))),
+            ("OA", "medium"): dict(zip((f"lam={x:g}" for x in LAMBDAS), (
+                (0.93, 0.09), (0.93, 0.05), (0.87, 0.05), (0.90, 0.08), (0.67, 0.34)))),
+            ("D", "medium"): dict(zip((f"lam={x:g}" for x in LAMBDAS), (
+                (0.13, 0.08), (0.09, 0.09), (0.72, 0.27), (0.89, 0.09), (0.55, 0.35)))),
+            ("MR", "medium"): dict(zip((f"lam={x:g}" for x in LAMBDAS), (
+                (0.09, 0.03), (0.61, 0.24), (0.48, 0.25), (0.26, 0.21), (0.47, 0.10)))),
+        }},
+    "bc": {
+        "title": "Table 4: success rate with and without behavioural cloning in the alignment",
+        "protocol": "paper: nine seeds x three goals",
+        "settings": "O,OA", "mazes": "medium",
+        "variants": [("ours", "ours", {}), ("ours (no BC)", "ours", {"use_bc": False}),
+                     ("ours-s", "ours-s", {}), ("ours-s (no BC)", "ours-s", {"use_bc": False})],
+        "paper": {
+            ("O", "medium"): {"ours": (0.97, 0.07), "ours (no BC)": (0.03, 0.05),
+                              "ours-s": (0.54, 0.40), "ours-s (no BC)": (0.03, 0.04)},
+            ("OA", "medium"): {"ours": (0.61, 0.32), "ours (no BC)": (0.03, 0.07),
+                               "ours-s": (0.72, 0.29), "ours-s (no BC)": (0.00, 0.00)},
+        }},
+    "task-conditioning": {
+        "title": "Table 5: success rate with and without the task id fed to the discriminator",
+        "protocol": "paper: nine seeds x three goals",
+        "settings": "O,OA", "mazes": "umaze,medium",
+        "variants": [("ours-s", "ours-s", {}), ("ours-s w/o task", "ours-s", {"task_conditioned_disc": False}),
+                     ("gama", "gama", {}), ("gama w/o task", "gama", {"task_conditioned_disc": False})],
+        "paper": {
+            ("O", "umaze"): {"ours-s": (0.42, 0.41), "ours-s w/o task": (0.46, 0.42),
+                             "gama": (0.63, 0.35), "gama w/o task": (0.69, 0.23)},
+            ("O", "medium"): {"ours-s": (0.54, 0.40), "ours-s w/o task": (0.27, 0.27),
+                              "gama": (0.77, 0.24), "gama w/o task": (0.78, 0.16)},
+            ("OA", "umaze"): {"ours-s": (0.36, 0.36), "ours-s w/o task": (0.47, 0.38),
+                              "gama": (0.77, 0.21), "gama w/o task": (0.38, 0.35)},
+            ("OA", "medium"): {"ours-s": (0.72, 0.29), "ours-s w/o task": (0.67, 0.24),
+                               "gama": (0.61, 0.42), "gama w/o task": (0.48, 0.35)},
+        }},
+}
+#: The defaults of the overridable options: a variant that sets none of them away from these is
+#: Table 2's run of its method, and its run directory is shared.
+VARIANT_DEFAULTS = {"lam": 0.5, "use_bc": True, "task_conditioned_disc": True}
+
+
+def variant_suffix(overrides: dict) -> str:
+    """The run-directory tag of a variant's non-default options ('' for Table 2's runs)."""
+    unknown = sorted(set(overrides) - set(VARIANT_DEFAULTS))
+    if unknown:
+        raise ValueError(f"variant options {unknown}: valid are {sorted(VARIANT_DEFAULTS)}")
+    tag = ""
+    if overrides.get("lam", 0.5) != 0.5:
+        tag += f"_lam{overrides['lam']:g}"
+    if not overrides.get("use_bc", True):
+        tag += "_nobc"
+    if not overrides.get("task_conditioned_disc", True):
+        tag += "_notask"
+    return tag
+
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--settings", default="O,OA,D,MR")
-    p.add_argument("--mazes", default="umaze,medium")
-    p.add_argument("--methods", default="ours,ours-s,gama")
+    p.add_argument("--table", default=None, choices=sorted(ABLATIONS),
+                   help="one of the paper's ablation tables instead of Tables 2 and 1: "
+                        + "; ".join(f"{k}: {v['title'].split(':')[0]}" for k, v in sorted(ABLATIONS.items())))
+    p.add_argument("--settings", default=None, help="comma-separated (default O,OA,D,MR, or the --table's)")
+    p.add_argument("--mazes", default=None, help="comma-separated (default umaze,medium, or the --table's)")
+    p.add_argument("--methods", default=None, help="Table 2's columns (default ours,ours-s,gama; "
+                                                   "not with --table, whose variants are fixed)")
     p.add_argument("--goals", type=int, default=1, help="how many of the 3 fixed target goals per maze")
     p.add_argument("--seeds", default="0", help="comma-separated training seeds")
     p.add_argument("--scale", default="small", help="data scale (maze.collect.SCALES)")
@@ -85,7 +165,28 @@ def parse_args(argv=None):
     p.add_argument("--max-runs", type=int, default=None, help="stop after this many new runs")
     p.add_argument("--time-budget", type=float, default=None, help="no new run after this many seconds")
     p.add_argument("--report-only", action="store_true")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if args.table is not None and args.methods is not None:
+        p.error(f"--methods picks Table 2's columns; --table {args.table} runs its own variants: "
+                + ", ".join(v[0] for v in ABLATIONS[args.table]["variants"]))
+    spec = ABLATIONS.get(args.table, {"settings": "O,OA,D,MR", "mazes": "umaze,medium"})
+    args.settings = args.settings or spec["settings"]
+    args.mazes = args.mazes or spec["mazes"]
+    args.methods = args.methods or ",".join(METHODS)
+    for name in ("settings", "mazes", "methods", "seeds"):  # validated here, before any run starts
+        if not [x for x in getattr(args, name).split(",") if x.strip()]:
+            p.error(f"--{name} is empty")
+    bad = [m for m in args.methods.split(",") if m not in METHODS]
+    if bad:
+        p.error(f"--methods: unknown {bad}; valid: {', '.join(METHODS)}")
+    return args
+
+
+def variants(args) -> list[Variant]:
+    """The table's columns: ``--table``'s variants, or Table 2's methods."""
+    if args.table is not None:
+        return ABLATIONS[args.table]["variants"]
+    return [(m, m, {}) for m in args.methods.split(",")]
 
 
 def plan(args) -> list[dict]:
@@ -93,19 +194,21 @@ def plan(args) -> list[dict]:
     for key in args.settings.split(","):
         s = get_setting(key.strip())
         for maze in args.mazes.split(","):
-            for method in args.methods.split(","):
+            for label, method, overrides in variants(args):
                 for goal in DEFAULT_TARGET_GOALS[maze][: args.goals]:
                     for seed in (int(x) for x in args.seeds.split(",")):
                         runs.append({"setting": s.key, "maze": maze, "method": method, "goal": goal,
-                                     "seed": seed, "dir": Path(args.runs_dir) /
-                                     f"{s.key}_{maze}_{method}_goal{goal}_seed{seed}"})
+                                     "seed": seed, "variant": label, "overrides": dict(overrides),
+                                     "dir": Path(args.runs_dir) /
+                                     f"{s.key}_{maze}_{method}{variant_suffix(overrides)}_goal{goal}_seed{seed}"})
     return runs
 
 
 #: MazeTransferConfig fields that change a run's result beside its resolved training config
 #: (``config.json["align"]``, compared whole): a complete run directory made with other values is
 #: not silently reused for this table (see ``check_reused``).
-RESULT_FIELDS = ("setting", "maze", "method", "target_goal", "demos", "seed", "episodes", "expert_noise")
+RESULT_FIELDS = ("setting", "maze", "method", "target_goal", "demos", "seed", "episodes", "expert_noise",
+                 "lam", "use_bc", "task_conditioned_disc")
 #: Resolved-config fields that do not change a result (``auto`` may resolve to either device).
 IGNORED_ALIGN_FIELDS = ("device",)
 
@@ -122,9 +225,9 @@ def run_config(args, r: dict):
                              min_steps_per_epoch=args.min_steps_per_epoch,
                              lr=args.lr, width=args.d_width if s.key in ("D", "MR") else None,
                              batch_size=args.d_batch if s.key in ("D", "MR") else None,
-                             compare_no_adv=args.compare_no_adv and s.correspondence,
+                             compare_no_adv=args.compare_no_adv and s.correspondence and r.get("overrides", {}).get("use_bc", True),
                              disc_grad_penalty=args.disc_grad_penalty, expert_noise=args.expert_noise,
-                             threads=args.threads, progress=False)
+                             threads=args.threads, progress=False, **r.get("overrides", {}))
 
 
 def run_one(args, r: dict) -> None:
@@ -192,8 +295,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
         m = done[id(r)]
         if m is None:
             continue
-        c = cells.setdefault((r["setting"], r["maze"], r["method"]), {"success": [], "source": [], "mse": [],
-                                                                       "mse0": []})
+        c = cells.setdefault((r["setting"], r["maze"], r["variant"]), {"success": [], "source": [], "mse": [],
+                                                                        "mse0": []})
         c["success"].append(m["success_rate"])
         if "source_success_rate" in m:
             c["source"].append(m["source_success_rate"])
@@ -209,7 +312,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
     methods = args.methods.split(",")
     # the paper's columns: these methods', and GAMA's (its main baseline) beside them in any case
     paper_methods = methods + ([] if "gama" in methods else ["gama"])
-    a = ["# Maze experiments: paper Tables 2 and 1 at a reduced scale", "",
+    title = ABLATIONS[args.table]["title"] if args.table else "paper Tables 2 and 1"
+    a = [f"# Maze experiments: {title} at a reduced scale", "",
          f"Command: `python scripts/maze_table.py {' '.join(shlex.quote(x) for x in argv)}`  ",
          f"Runs complete: {n_done}/{len(runs)}; summed run wall time {wall / 60:.1f} min "
          f"(this machine: CPU, torch threads {args.threads}).", "",
@@ -222,8 +326,10 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
          f"{args.goals} target goal(s) per maze ({', '.join(f'{k} {list(DEFAULT_TARGET_GOALS[k][:args.goals])}' for k in args.mazes.split(','))}), "
          f"seeds {args.seeds}, {args.episodes} zero-shot episodes each, discriminator gradient penalty "
          f"{args.disc_grad_penalty:g}. Paper: ~10k trajectories, 20-40 epochs, "
-         "nine seeds x three goals.", "",
-         "## Table 2: zero-shot success rate on the target domain", "",
+         "nine seeds x three goals.", ""]
+    if args.table:
+        return "\n".join(a + ablation_table(args, runs, cells, done))
+    a += ["## Table 2: zero-shot success rate on the target domain", "",
          "| Task | " + " | ".join(f"{m} (here)" for m in methods) + " | " +
          " | ".join(f"{m} (paper)" for m in paper_methods) + " | best zero-shot (paper) | here >= best? |",
          "|" + "---|" * (len(methods) + len(paper_methods) + 3)]
@@ -278,6 +384,36 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
                 f" | {_fmt(zero)} |")
     a += ["", "Runs: " + ", ".join(f"`{r['dir']}`" for r in runs if done[id(r)] is not None), ""]
     return "\n".join(a)
+
+
+def ablation_table(args, runs: list[dict], cells: dict, done: dict) -> list[str]:
+    """``--table``'s lines: zero-shot success per variant here beside the paper's, then the source
+    domain's success and the alignment score of the same runs."""
+    spec = ABLATIONS[args.table]
+    labels = [v[0] for v in spec["variants"]]
+    rows = [(get_setting(k.strip()), maze) for k in args.settings.split(",") for maze in args.mazes.split(",")]
+    a = [f"## {spec['title']}", "", f"Zero-shot success on the target domain, here ({spec['protocol']}).", "",
+         "| Task | " + " | ".join(f"{v} (here)" for v in labels) + " | " +
+         " | ".join(f"{v} (paper)" for v in labels) + " |", "|" + "---|" * (2 * len(labels) + 1)]
+    for s, maze in rows:
+        ref = spec["paper"].get((s.key, maze), {})
+        a.append(f"| {s.title} ({maze}) | " +
+                 " | ".join(_fmt(cells.get((s.key, maze, v), {}).get("success", [])) for v in labels) + " | " +
+                 " | ".join(_paper(ref, v) for v in labels) + " |")
+    a += ["", "Source-domain success of the same adapted policies (not in the paper):", "",
+          "| Task | " + " | ".join(labels) + " |", "|" + "---|" * (len(labels) + 1)]
+    for s, maze in rows:
+        a.append(f"| {s.title} ({maze}) | " + " | ".join(
+            _fmt(cells.get((s.key, maze, v), {}).get("source", [])) for v in labels) + " |")
+    if any(s.correspondence for s, _ in rows):
+        a += ["", "Alignment score (MSE of source states predicted from corresponding target states; "
+              "lower is better):", "", "| Task | " + " | ".join(labels) + " |", "|" + "---|" * (len(labels) + 1)]
+        for s, maze in rows:
+            if s.correspondence:
+                a.append(f"| {s.title} ({maze}) | " + " | ".join(
+                    _fmt(cells.get((s.key, maze, v), {}).get("mse", [])) for v in labels) + " |")
+    a += ["", "Runs: " + ", ".join(f"`{r['dir']}`" for r in runs if done[id(r)] is not None), ""]
+    return a
 
 
 def main(argv=None) -> int:

@@ -228,6 +228,78 @@ def test_maze_table_reports_the_offline_action_errors(tmp_path, capsys):
                    "0.10 ± 0.00 (n=1) | 0.53 ± 0.00 (n=1) |")
 
 
+def test_maze_table_ablations_plan_the_papers_variants_and_share_the_default_runs(tmp_path):
+    table = _load("maze_table")
+    lam = table.parse_args(["--table", "lambda", "--runs-dir", str(tmp_path)])
+    runs = table.plan(lam)
+    assert {r["setting"] for r in runs} == {"O", "OA", "D", "MR"} and {r["maze"] for r in runs} == {"medium"}
+    o = [r for r in runs if r["setting"] == "O"]
+    assert [r["dir"].name for r in o] == [f"O_medium_ours-s{tag}_goal25_seed0"
+                                          for tag in ("_lam0", "_lam0.1", "", "_lam2", "_lam10")]
+    assert [table.run_config(lam, r).validate().align_config().lam for r in o] == [0.0, 0.1, 0.5, 2.0, 10.0]
+    # lam 0.5 is Table 2's ours-s run of the same scale: one directory, reused by both tables
+    main = table.parse_args(["--settings", "O", "--mazes", "medium", "--methods", "ours-s",
+                             "--runs-dir", str(tmp_path)])
+    assert table.plan(main)[0]["dir"] == o[2]["dir"]
+
+    bc = table.parse_args(["--table", "bc", "--settings", "O", "--runs-dir", str(tmp_path)])
+    got = {r["variant"]: table.run_config(bc, r).validate().align_config() for r in table.plan(bc)}
+    assert [(k, c.method, c.use_bc) for k, c in got.items()] == [
+        ("ours", "ours", True), ("ours (no BC)", "ours", False), ("ours-s", "ours-s", True),
+        ("ours-s (no BC)", "ours-s", False)]
+    task = table.parse_args(["--table", "task-conditioning", "--settings", "OA", "--mazes", "umaze",
+                             "--runs-dir", str(tmp_path)])
+    got = {r["variant"]: table.run_config(task, r).validate().align_config() for r in table.plan(task)}
+    assert {k: c.task_conditioned_disc for k, c in got.items()} == {
+        "ours-s": True, "ours-s w/o task": False, "gama": True, "gama w/o task": False}
+    assert type(got["gama w/o task"]).__name__ == "GamaConfig"
+    with pytest.raises(ValueError, match=r"variant options \['lr'\]: valid are"):
+        table.variant_suffix({"lr": 1e-3})
+
+
+def test_maze_table_ablation_report_puts_each_variant_beside_the_paper(tmp_path):
+    import json
+
+    table = _load("maze_table")
+    argv = ["--table", "bc", "--settings", "O", "--seeds", "0,1", "--runs-dir", str(tmp_path),
+            "--out", str(tmp_path / "t.md"), "--report-only"]
+    rates = {("ours", 0): 0.9, ("ours", 1): 0.7, ("ours (no BC)", 0): 0.0}  # the rest not run
+    for run in table.plan(table.parse_args(argv)):
+        if (run["variant"], run["seed"]) in rates:
+            run["dir"].mkdir()
+            (run["dir"] / "status.json").write_text(json.dumps({"state": "complete"}))
+            (run["dir"] / "metrics.json").write_text(json.dumps({
+                "success_rate": rates[run["variant"], run["seed"]], "source_success_rate": 1.0,
+                "phases": {"align": {"seconds": 30.0}}}))
+    assert table.main(argv) == 0
+    text = (tmp_path / "t.md").read_text()
+    assert "Runs complete: 3/8; summed run wall time 1.5 min" in text
+    assert ("| Maze2D-O (medium) | 0.80 ± 0.10 (n=2) | 0.00 ± 0.00 (n=1) | — | — | 0.97 ± 0.07 | "
+            "0.03 ± 0.05 | 0.54 ± 0.40 | 0.03 ± 0.04 |") in text
+    assert "| Maze2D-O (medium) | 1.00 ± 0.00 (n=2) | 1.00 ± 0.00 (n=1) | — | — |" in text
+
+
+def test_maze_table_and_transfer_refuse_ablations_that_do_not_apply(capsys):
+    from maze.cli import main as maze_main
+    from maze.transfer import MazeTransferConfig
+    from xrobot.errors import XRobotError
+
+    table = _load("maze_table")
+    with pytest.raises(SystemExit):
+        table.parse_args(["--table", "bc", "--methods", "ours"])
+    assert "--methods picks Table 2's columns; --table bc runs its own variants: ours, ours (no BC)" in \
+        capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        table.parse_args(["--methods", "ours,sac"])
+    assert "--methods: unknown ['sac']; valid: ours, ours-s, gama" in capsys.readouterr().err
+    with pytest.raises(XRobotError, match="GAMA's maps have no BC term"):
+        MazeTransferConfig(method="gama", use_bc=False).validate()
+    cfg = MazeTransferConfig(method="ours-s", use_bc=False, task_conditioned_disc=False).validate()
+    assert cfg.out.endswith("ours-s_lam0.5_nobc_notask_goal4_seed0") and not cfg.align_config().use_bc
+    assert maze_main(["maze", "transfer", "--no-bc", "--lam", "0", "--no-progress"]) == 2
+    assert "with lam=0 leaves nothing to align" in capsys.readouterr().err
+
+
 def test_disc_grad_penalty_is_a_transfer_option(capsys):
     from maze.cli import main as maze_main
     from xrobot.cli import main
