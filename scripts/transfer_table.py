@@ -192,10 +192,12 @@ def run_cell(variant: str, seed: int, task: int, args: dict) -> dict:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    # one table per line: argparse's help wrapping would split the variant strings mid-name
+    tables = "\n".join(f"  {k}:\n" + "".join(f"    {v}\n" for v in vs) for k, vs in TABLES.items())
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=f"--table variants:\n{tables}")
     p.add_argument("--table", choices=sorted(TABLES), default=None,
-                   help="run the variants of this table (overrides --variants): " +
-                        "; ".join(f"{k}: {' '.join(v)}" for k, v in TABLES.items()))
+                   help="run the variants of this table (overrides --variants; listed below)")
     p.add_argument("--variants", nargs="+", default=TABLES["table7"])
     p.add_argument("--seeds", default="0-2")
     p.add_argument("--target-tasks", default="0,4,8")
