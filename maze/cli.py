@@ -85,6 +85,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     t.add_argument("--lr", type=float, default=None, help="learning rate (default: the preset's)")
     t.add_argument("--batch-size", type=int, default=None, help="batch size (default: the preset's)")
     t.add_argument("--width", type=int, default=None, help="hidden width = latent size (default: the preset's)")
+    t.add_argument("--align-loss", default="adversarial",
+                   help="adversarial (the paper's discriminator) or mmd (ours / ours-s only)")
     t.add_argument("--no-task-conditioning", action="store_true", help="discriminator ignores the goal id")
     t.add_argument("--no-bc", action="store_true",
                    help="align with the adversarial term alone (paper Table 4; ours / ours-s only)")
@@ -172,6 +174,7 @@ def _cmd_transfer(args) -> int:
                              data_dir=args.data_dir, expert_noise=args.expert_noise,
                              device=args.device, threads=args.threads,
                              preset=args.preset, task_conditioned_disc=not args.no_task_conditioning, use_bc=not args.no_bc,
+                             align_loss=args.align_loss,
                              disc_grad_penalty=args.disc_grad_penalty, align_from=args.align_from,
                              compare_no_adv=args.compare_no_adv, score=not args.no_score,
                              picture=not args.no_picture, embedding=args.embedding,

@@ -42,6 +42,7 @@ from maze.evaluate import evaluate_policy_on
 from maze.experts import default_walker
 from maze.settings import SOURCE, TARGET, get_maze, get_setting
 from xrobot import __version__
+from xrobot.align.config import ALIGN_LOSSES
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.report import RunDir, epoch_progress, format_rows
 
@@ -64,7 +65,11 @@ class MazeTransferConfig:
     target_goal: int | str | None = None
     """Goal id or cell 'i,j' to transfer; default the maze's first of DEFAULT_TARGET_GOALS."""
     lam: float = 0.5
-    """Weight of the adversarial term (paper 0.5)."""
+    """Weight of the alignment term: the adversarial one (paper 0.5), or MMD^2 with ``align_loss``."""
+    align_loss: str = "adversarial"
+    """``adversarial`` (the paper's discriminator) or ``mmd`` (squared MMD between the domains'
+    latent states, per goal; :mod:`xrobot.align.losses`). ``ours`` / ``ours-s`` only: GAMA's
+    maps are adversarial by construction."""
     demos: int | None = None
     """Demos per goal per domain used (and collected when missing); None: from ``scale``."""
     scale: str = "small"
@@ -147,6 +152,11 @@ class MazeTransferConfig:
             raise XRobotError("--source-episodes and --video must be >= 0")
         if not self.lam >= 0:
             raise XRobotError(f"--lam must be >= 0, got {self.lam}")
+        if self.align_loss not in ALIGN_LOSSES:
+            raise bad_choice("align loss", self.align_loss, ALIGN_LOSSES)
+        if self.align_loss != "adversarial" and self.method == "gama":
+            raise XRobotError(f"align_loss={self.align_loss!r} (--align-loss) is an option of ours / ours-s; "
+                              "GAMA's maps are trained adversarially")
         if not self.use_bc and self.method == "gama":
             raise XRobotError("use_bc=False (--no-bc) is an ablation of ours / ours-s; GAMA's maps have no "
                               "BC term to drop")
@@ -160,7 +170,8 @@ class MazeTransferConfig:
         if self.align_from is not None:
             self._check_alignment()
         if self.out is None:
-            ablations = ("" if self.use_bc else "_nobc") + ("" if self.task_conditioned_disc else "_notask")
+            ablations = (("" if self.align_loss == "adversarial" else f"_{self.align_loss}")
+                         + ("" if self.use_bc else "_nobc") + ("" if self.task_conditioned_disc else "_notask"))
             self.out = str(Path("runs") / "maze" / (f"{self.setting}_{self.maze}_{self.method}_lam{self.lam:g}"
                                                     f"{ablations}_goal{self.target_goal}_seed{self.seed}"))
         return self
@@ -186,7 +197,7 @@ class MazeTransferConfig:
         overrides = dict(method="ours" if self.method == "gama" else self.method,
                          lam=self.lam if lam is None else lam, seed=self.seed,
                          device=self.device, task_conditioned_disc=self.task_conditioned_disc,
-                         use_bc=self.use_bc, disc_grad_penalty=self.disc_grad_penalty,
+                         use_bc=self.use_bc, align_loss=self.align_loss, disc_grad_penalty=self.disc_grad_penalty,
                          max_steps_per_epoch=self.max_steps_per_epoch,
                          min_steps_per_epoch=self.min_steps_per_epoch)
         if self.align_epochs is not None:
@@ -459,7 +470,9 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
     cell = tuple(cell_of(maze, goal)) if maze and isinstance(goal, int) else "?"
     rows = [("setting", f"{st.get('key')} ({st.get('title')}), {maze}: "
                         f"{st.get('source', {}).get('name')} -> {st.get('target', {}).get('name')}"),
-            ("method", f"{cfg.get('method')}" + ("" if cfg.get("use_bc", True) else " (no BC)") +
+            ("method", f"{cfg.get('method')}"
+             + ("" if cfg.get("align_loss", "adversarial") == "adversarial" else f" ({cfg['align_loss']})")
+             + ("" if cfg.get("use_bc", True) else " (no BC)") +
              ("" if cfg.get("task_conditioned_disc", True) else " (discriminator w/o task)")),
             ("lambda", cfg.get("lam")),
             ("target goal", f"{goal} {cell}"), ("seed", cfg.get("seed")),

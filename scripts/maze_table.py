@@ -15,6 +15,7 @@ built by rerunning the same command; the tables are rewritten after every run.
     python scripts/maze_table.py --table lambda --seeds 0,1,2              # Table 3 (ours-s, lambda)
     python scripts/maze_table.py --table bc --seeds 0,1,2                  # Table 4 (no BC)
     python scripts/maze_table.py --table task-conditioning --seeds 0,1,2   # Table 5
+    python scripts/maze_table.py --table align-loss --seeds 0,1,2          # MMD (beyond the paper)
 """
 
 from __future__ import annotations
@@ -101,10 +102,20 @@ ABLATIONS: dict[str, dict] = {
             ("OA", "medium"): {"ours-s": (0.72, 0.29), "ours-s w/o task": (0.67, 0.24),
                                "gama": (0.61, 0.42), "gama w/o task": (0.48, 0.35)},
         }},
+    # beyond the paper: the discriminator replaced by an MMD penalty between the domains' latent
+    # states (the authors' later version of the method; issue 4). The paper's columns are Table 2's.
+    "align-loss": {
+        "title": "MMD in place of the adversarial term (beyond the paper)",
+        "protocol": "paper: nine seeds x three goals, adversarial only",
+        "settings": "O,OA,D", "mazes": "umaze,medium",
+        "variants": [("ours", "ours", {}), ("ours (MMD)", "ours", {"align_loss": "mmd"}),
+                     ("ours-s", "ours-s", {}), ("ours-s (MMD)", "ours-s", {"align_loss": "mmd"})],
+        "paper": {key: {m: v for m, v in row.items() if m != "gama"} for key, row in PAPER_T2.items()},
+    },
 }
 #: The defaults of the overridable options: a variant that sets none of them away from these is
 #: Table 2's run of its method, and its run directory is shared.
-VARIANT_DEFAULTS = {"lam": 0.5, "use_bc": True, "task_conditioned_disc": True}
+VARIANT_DEFAULTS = {"lam": 0.5, "use_bc": True, "task_conditioned_disc": True, "align_loss": "adversarial"}
 
 
 def variant_suffix(overrides: dict) -> str:
@@ -113,6 +124,8 @@ def variant_suffix(overrides: dict) -> str:
     if unknown:
         raise ValueError(f"variant options {unknown}: valid are {sorted(VARIANT_DEFAULTS)}")
     tag = ""
+    if overrides.get("align_loss", "adversarial") != "adversarial":
+        tag += f"_{overrides['align_loss']}"
     if overrides.get("lam", 0.5) != 0.5:
         tag += f"_lam{overrides['lam']:g}"
     if not overrides.get("use_bc", True):
@@ -208,7 +221,7 @@ def plan(args) -> list[dict]:
 #: (``config.json["align"]``, compared whole): a complete run directory made with other values is
 #: not silently reused for this table (see ``check_reused``).
 RESULT_FIELDS = ("setting", "maze", "method", "target_goal", "demos", "seed", "episodes", "expert_noise",
-                 "lam", "use_bc", "task_conditioned_disc")
+                 "lam", "use_bc", "task_conditioned_disc", "align_loss")
 #: Resolved-config fields that do not change a result (``auto`` may resolve to either device).
 IGNORED_ALIGN_FIELDS = ("device",)
 

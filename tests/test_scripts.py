@@ -253,6 +253,14 @@ def test_maze_table_ablations_plan_the_papers_variants_and_share_the_default_run
     assert {k: c.task_conditioned_disc for k, c in got.items()} == {
         "ours-s": True, "ours-s w/o task": False, "gama": True, "gama w/o task": False}
     assert type(got["gama w/o task"]).__name__ == "GamaConfig"
+    mmd = table.parse_args(["--table", "align-loss", "--settings", "O", "--mazes", "umaze",
+                            "--runs-dir", str(tmp_path)])
+    planned = table.plan(mmd)
+    assert [r["dir"].name for r in planned] == ["O_umaze_ours_goal4_seed0", "O_umaze_ours_mmd_goal4_seed0",
+                                                "O_umaze_ours-s_goal4_seed0", "O_umaze_ours-s_mmd_goal4_seed0"]
+    assert [table.run_config(mmd, r).validate().align_config().align_loss for r in planned] == [
+        "adversarial", "mmd", "adversarial", "mmd"]
+    assert table.ABLATIONS["align-loss"]["paper"][("O", "umaze")] == {"ours": (0.76, 0.33), "ours-s": (0.42, 0.41)}
     with pytest.raises(ValueError, match=r"variant options \['lr'\]: valid are"):
         table.variant_suffix({"lr": 1e-3})
 
@@ -298,6 +306,13 @@ def test_maze_table_and_transfer_refuse_ablations_that_do_not_apply(capsys):
     assert cfg.out.endswith("ours-s_lam0.5_nobc_notask_goal4_seed0") and not cfg.align_config().use_bc
     assert maze_main(["maze", "transfer", "--no-bc", "--lam", "0", "--no-progress"]) == 2
     assert "with lam=0 leaves nothing to align" in capsys.readouterr().err
+    with pytest.raises(XRobotError, match="an option of ours / ours-s; GAMA's maps are trained adversarially"):
+        MazeTransferConfig(method="gama", align_loss="mmd").validate()
+    cfg = MazeTransferConfig(method="ours", align_loss="mmd").validate()
+    assert cfg.out.endswith("ours_lam0.5_mmd_goal4_seed0") and cfg.align_config().align_loss == "mmd"
+    assert maze_main(["maze", "transfer", "--align-loss", "wasserstein", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "wasserstein" in err and "adversarial" in err and "mmd" in err
 
 
 def test_disc_grad_penalty_is_a_transfer_option(capsys):
