@@ -226,6 +226,13 @@ def collect(cfg: MazeCollectConfig) -> MazeCollectResult:
     cfg.validate()
     out = Path(cfg.out)
     check_demo_file(out, cfg.maze, cfg.domain, cfg.action_noise)
+    if out.exists():
+        # a file that already holds enough demos is only read: opening it to append takes HDF5's
+        # exclusive lock, so two transfers starting together on one maze's data would refuse each other
+        with DemoFile(out) as f:
+            counts, stats = f.count_by_task(), f.stats()
+        if all(counts.get(k, 0) >= cfg.episodes for k in cfg.goals):
+            return MazeCollectResult(out, cfg.maze, cfg.domain, {k: counts[k] for k in cfg.goals}, stats)
     writer = DemoWriter(out, _header(cfg))
     env = MazeDomainEnv(cfg.maze, cfg.domain, render=cfg.video > 0, image_size=cfg.video_size)
     counts = writer.count_by_task()

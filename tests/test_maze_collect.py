@@ -57,6 +57,29 @@ def test_tiny_collection_round_trips(tmp_path):
         collect(MazeCollectConfig(maze="umaze", domain="point", episodes=1, out=str(out), progress=False))
 
 
+def test_a_complete_file_is_only_read(tmp_path, monkeypatch):
+    """Two transfers starting together on one maze's data: the second finds the demos it needs
+    while the first holds the file open, and must not ask for the exclusive append lock."""
+    import maze.collect as mc
+
+    out = tmp_path / "umaze_point.hdf5"
+    first = collect(MazeCollectConfig(maze="umaze", domain="point", goals="0,4", episodes=2, out=str(out),
+                                      progress=False))
+
+    def no_writer(*a, **k):
+        raise AssertionError("opened for appending")
+
+    monkeypatch.setattr(mc, "DemoWriter", no_writer)
+    with DemoFile(out):  # another reader holds the file
+        again = collect(MazeCollectConfig(maze="umaze", domain="point", goals=[4], episodes=2, out=str(out),
+                                          progress=False))
+    assert again.kept == {4: 2} and again.steps == 0 and not again.interrupted
+    assert again.stats[4].attempts == first.stats[4].attempts
+    with pytest.raises(AssertionError, match="opened for appending"):  # a short goal still collects
+        collect(MazeCollectConfig(maze="umaze", domain="point", goals=[4], episodes=3, out=str(out),
+                                  progress=False))
+
+
 def test_domains_get_unpaired_seeds_and_scales():
     assert episode_seed(0, "point", 3, 0) != episode_seed(0, "point-swap", 3, 0)
     assert episode_seed(0, "point", 3, 0) == episode_seed(0, "point", 3, 0)
