@@ -61,7 +61,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     t.add_argument("--maze", default="umaze", help=f"one of {mazes} (default umaze)")
     t.add_argument("--method", default="ours", help=f"one of {', '.join(METHODS)} (default ours)")
     t.add_argument("--target-goal", default=None, help="goal id or cell 'i,j' (default: umaze 4, medium 25)")
-    t.add_argument("--lam", type=float, default=0.5, help="adversarial weight lambda (default 0.5)")
+    t.add_argument("--lam", type=float, default=0.5,
+                   help="weight lambda of the alignment term: adversarial, or MMD with --align-loss mmd (default 0.5)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--scale", default=None, help=f"{', '.join(SCALES)} (default small)")
     t.add_argument("--demos", type=int, default=None, help="demos per goal per domain (overrides --scale)")
