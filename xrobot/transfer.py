@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from xrobot import __version__
+from xrobot.align.config import ALIGN_LOSSES
 from xrobot.envs.robots import MODEL_VERSION, check_controller, check_robot
 from xrobot.envs.tasks import NUM_TASKS, check_task
 from xrobot.errors import XRobotError, bad_choice
@@ -35,7 +36,6 @@ from xrobot.report import RunDir, epoch_progress, format_rows
 __all__ = ["METHODS", "TransferConfig", "run_transfer", "evaluate_run", "RunDir", "summary_text"]
 
 METHODS = ("ours", "ours-s", "gama")
-ALIGN_LOSSES = ("adversarial", "mmd")
 SOURCE, TARGET = 0, 1  # domain ids
 
 
