@@ -188,11 +188,13 @@ def _cmd_transfer(args) -> int:
 
 def _cmd_evaluate(args) -> int:
     from maze.evaluate import evaluate_maze_run
+    from xrobot.report import outcome_text
 
     res = evaluate_maze_run(args.run_dir, domain=args.domain, goal=args.goal, episodes=args.episodes,
                             video=args.video, seed=args.seed, progress=not args.no_progress)
     print(f"{res['maze']}/{res['domain']} goal {res['task_id']} {tuple(res['goal_cell'])}: success rate "
-          f"{res['success_rate']:.3f} over {res['num_episodes']} episodes in {res['seconds']:.1f} s")
+          f"{res['success_rate']:.3f} over {res['num_episodes']} episodes in {res['seconds']:.1f} s; "
+          f"episodes: {outcome_text(res['outcomes'])}")
     return 0
 
 

@@ -43,7 +43,7 @@ from maze.settings import AgentMaze, DomainDef, MazeDef, VELOCITY_SCALE, get_dom
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["free_cells", "num_tasks", "cell_of", "task_of", "parse_goal", "parse_goals",
-           "cell_center", "MazeDomainEnv", "make_env", "maze_map", "DEFAULT_TARGET_GOALS",
+           "cell_center", "cell_at", "MazeDomainEnv", "make_env", "maze_map", "DEFAULT_TARGET_GOALS",
            "POSITION_NOISE"]
 
 #: Half-width (m) of the uniform noise on the start and goal positions (PointMaze's own).
@@ -134,6 +134,16 @@ def cell_center(maze: str, cell, scale: float = 1.0) -> np.ndarray:
     return scale * np.array([cell[1] + 0.5 - w / 2, h / 2 - cell[0] - 0.5])
 
 
+def cell_at(maze: str, xy, scale: float = 1.0) -> tuple[int, int]:
+    """The cell ``(i, j)`` holding world position ``xy`` (the inverse of :func:`cell_center`);
+    positions outside the grid go to the nearest border cell."""
+    m = maze_map(maze)
+    h, w = len(m), len(m[0])
+    i = int(np.floor(h / 2 - float(xy[1]) / scale))
+    j = int(np.floor(float(xy[0]) / scale + w / 2))
+    return min(max(i, 0), h - 1), min(max(j, 0), w - 1)
+
+
 class MazeDomainEnv:
     """One domain (:class:`maze.settings.DomainDef`) of one maze: domain observations and actions
     in, episodes with goal cells, the env's own success test.
@@ -212,6 +222,11 @@ class MazeDomainEnv:
     @property
     def dt(self) -> float:
         return float(self.model.opt.timestep) * self.frame_skip
+
+    @property
+    def cell(self) -> tuple[int, int]:
+        """The cell the agent is in now."""
+        return cell_at(self.maze.name, self.data.qpos[:2], self.scale)
 
     def native_obs(self) -> np.ndarray:
         """World-frame point ``(x, y, vx, vy)``; ant ``(x, y) + qpos[2:15] + qvel`` (29-D)."""

@@ -1,5 +1,13 @@
 """Zero-shot evaluation on a maze domain: batched rollouts of a policy to a goal, with video.
 
+Each episode also records how far it got, in cells of the maze's shortest paths
+(:func:`maze.experts.cell_distances`): from the goal at the start, at the closest approach and
+at the end, and the cell it ended in. From these, an ``outcome`` (:data:`OUTCOMES`), the maze's
+counterpart of the robot's: ``success``; ``near`` (came within one cell of the goal: the
+policy found the way and missed the last step); ``partway`` (got closer than it started, never
+within one cell: a wrong turn or a wall on the way); ``no_progress`` (never closer than its
+start cell: lost from the first step); ``fell`` (the ant flipped over before the horizon).
+
 :func:`evaluate_policy_on` rolls any ``act(obs) -> action`` out (the transfer run, the BC
 reference, a reloaded checkpoint); :func:`evaluate_maze_run` re-evaluates a run from its directory
 alone (``xrobot maze evaluate``). Episode seeds come from :func:`eval_seed`, apart from the demo
@@ -16,11 +24,25 @@ from pathlib import Path
 import numpy as np
 
 from maze.envs import MazeDomainEnv, cell_of, parse_goal
+from maze.experts import cell_distances
 from maze.settings import TARGET
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.report import RunDir
 
-__all__ = ["eval_seed", "evaluate_policy_on", "evaluate_maze_run"]
+__all__ = ["eval_seed", "evaluate_policy_on", "evaluate_maze_run", "episode_outcome", "OUTCOMES"]
+
+OUTCOMES = ("success", "near", "partway", "no_progress", "fell")
+
+
+def episode_outcome(success: bool, fell: bool, start_cells: int, closest_cells: int) -> str:
+    """One of :data:`OUTCOMES` from an episode's result and its distances to the goal in cells."""
+    if success:
+        return "success"
+    if fell:
+        return "fell"
+    if closest_cells <= 1:
+        return "near"
+    return "partway" if closest_cells < start_cells else "no_progress"
 
 
 def eval_seed(seed: int, domain: str, goal: int, index: int) -> int:
@@ -59,6 +81,13 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
     length = np.zeros(episodes, int)
     frames: dict[int, list] = {i: [] for i in range(n_video)}
     start_cells: dict[int, list] = {}
+    # cells from the goal along the maze's shortest paths: at the start, closest, now
+    dist = cell_distances(maze, cell_of(maze, goal))
+    start_d = np.zeros(episodes, int)
+    closest_d = np.zeros(episodes, int)
+    now_d = np.zeros(episodes, int)
+    end_cell: dict[int, list] = {}
+    fell = np.zeros(episodes, bool)
     running: dict[int, int] = {}  # env slot -> episode index
     obs = np.zeros((pool, envs[0].domain.agent_def.obs_dim))
     next_ep = 0
@@ -68,6 +97,7 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
         if next_ep < episodes:
             obs[slot] = envs[slot].reset(goal, seeds[next_ep])
             start_cells[next_ep] = list(envs[slot].start_cell)
+            start_d[next_ep] = closest_d[next_ep] = now_d[next_ep] = dist[envs[slot].start_cell]
             running[slot] = next_ep
             next_ep += 1
 
@@ -86,7 +116,13 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
             ep = running[slot]
             obs[slot], success[ep], done = envs[slot].step(a)
             length[ep] = envs[slot].t
+            d = dist.get(envs[slot].cell)  # None for a wall cell, touched by rounding at a wall
+            if d is not None:
+                now_d[ep] = d
+                closest_d[ep] = min(closest_d[ep], d)
             if done:
+                end_cell[ep] = list(envs[slot].cell)
+                fell[ep] = envs[slot].fell
                 if ep in frames:
                     frames[ep].append(envs[slot].render_frame())
                 del running[slot]
@@ -99,7 +135,10 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
     eps = []
     for i in range(episodes):
         ep = {"index": i, "seed": seeds[i], "start_cell": start_cells[i], "success": bool(success[i]),
-              "unstable": False, "length": int(length[i]), "video": None}
+              "unstable": False, "length": int(length[i]), "video": None, "end_cell": end_cell[i],
+              "start_cells_to_goal": int(start_d[i]), "closest_cells_to_goal": int(closest_d[i]),
+              "end_cells_to_goal": int(now_d[i]),
+              "outcome": episode_outcome(bool(success[i]), bool(fell[i]), int(start_d[i]), int(closest_d[i]))}
         if i in frames:
             from xrobot.video import caption, write_mp4
 
@@ -115,6 +154,7 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
     rate = float(success.mean())
     return {"robot": domain, "domain": domain, "maze": maze, "task_id": goal, "goal_cell": list(cell_of(maze, goal)),
             "success_rate": rate, "success_rate_all": rate, "num_episodes": episodes, "num_unstable": 0,
+            "outcomes": {o: sum(e["outcome"] == o for e in eps) for o in OUTCOMES},
             "mean_length": float(length.mean()), "seconds": time.time() - t0, "episodes": eps}
 
 

@@ -26,15 +26,17 @@ import functools
 import os
 import time
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
 from maze.envs import MazeDomainEnv, cell_center, free_cells, maze_map
 from xrobot.errors import XRobotError
 
-__all__ = ["bfs_path", "WaypointExpert", "AntExpert", "expert_for", "run_expert_episode", "ExpertEpisode",
+__all__ = ["bfs_path", "cell_distances", "WaypointExpert", "AntExpert", "expert_for", "run_expert_episode", "ExpertEpisode",
            "measure_expert", "default_walker", "DEFAULT_WALKER"]
 
 SWITCH_DIST = 0.1
@@ -65,6 +67,24 @@ def bfs_path(maze: str, start: tuple[int, int], goal: tuple[int, int]) -> list[t
     while prev[path[-1]] is not None:
         path.append(prev[path[-1]])
     return path[::-1]
+
+
+@functools.lru_cache(maxsize=64)
+def cell_distances(maze: str, goal: tuple[int, int]) -> Mapping[tuple[int, int], int]:
+    """Steps of the shortest 4-connected cell path from every free cell to ``goal`` (0 at it);
+    read-only, since it is cached."""
+    m = maze_map(maze)
+    goal = (int(goal[0]), int(goal[1]))
+    dist = {goal: 0}
+    queue = deque([goal])
+    while queue:
+        c = queue.popleft()
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            n = (c[0] + di, c[1] + dj)
+            if 0 <= n[0] < len(m) and 0 <= n[1] < len(m[0]) and m[n[0]][n[1]] != 1 and n not in dist:
+                dist[n] = dist[c] + 1
+                queue.append(n)
+    return MappingProxyType(dist)
 
 
 class WaypointExpert:

@@ -44,7 +44,7 @@ from maze.settings import SOURCE, TARGET, get_maze, get_setting
 from xrobot import __version__
 from xrobot.align.config import ALIGN_LOSSES
 from xrobot.errors import XRobotError, bad_choice
-from xrobot.report import RunDir, epoch_progress, format_rows
+from xrobot.report import RunDir, epoch_progress, format_rows, outcome_text
 
 __all__ = ["METHODS", "MazeTransferConfig", "run_maze_transfer", "summary_rows", "summary_text"]
 
@@ -481,8 +481,18 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
         rows.append(("zero-shot success rate (target)",
                      f"{ev['success_rate']:.3f} ({sum(e['success'] for e in ev['episodes'])}/{ev['num_episodes']} "
                      f"episodes, mean {ev['mean_length']:.0f} steps)"))
+        if "outcomes" in ev:  # runs evaluated before the outcome measures existed lack them
+            rows.append(("zero-shot outcomes", outcome_text(ev["outcomes"])))
+            lost = [e for e in ev["episodes"] if not e["success"]]
+            if lost:
+                rows.append(("failed episodes, cells from the goal",
+                             f"median {np.median([e['start_cells_to_goal'] for e in lost]):g} at the start, "
+                             f"{np.median([e['closest_cells_to_goal'] for e in lost]):g} at the closest, "
+                             f"{np.median([e['end_cells_to_goal'] for e in lost]):g} at the end"))
     if "source_success_rate" in metrics:
         rows.append(("success rate on the source domain", f"{metrics['source_success_rate']:.3f}"))
+        if "outcomes" in metrics.get("source_evaluation", {}):
+            rows.append(("source outcomes", outcome_text(metrics["source_evaluation"]["outcomes"])))
     for key, name in (("alignment", "alignment score (MSE)"), ("alignment_no_adv", "alignment score, lam=0 twin")):
         if key in metrics:
             a = metrics[key]

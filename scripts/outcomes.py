@@ -1,4 +1,4 @@
-"""How the evaluated episodes of some runs ended: outcome counts and the gripper's closest approach.
+"""How the evaluated episodes of some runs ended: outcome counts and how close they came.
 
 For every run directory given, every evaluation it holds (the run's own in ``metrics.json`` and each
 re-evaluation in ``evaluations/*.json``, as ``xrobot evaluate`` writes them) with the episode
@@ -8,8 +8,14 @@ measures of ``xrobot.evaluate`` becomes one row: robot, episodes, the count of e
 closest approach: the grip site's median height above the cube centre and median distance beside
 it, with the signed medians of its x and y offsets (cm; world frame, the robot's base at -x). A last row per robot pools all of them.
 
+Maze runs (``xrobot maze transfer`` / ``xrobot maze evaluate``) get a table of their own: domain,
+episodes, the count of each maze outcome (``maze.evaluate.OUTCOMES``), and for the failed
+episodes the median distance from the goal in cells of the maze's shortest paths at the start, at
+the closest approach and at the end.
+
     python scripts/outcomes.py runs/t300/*/task4_seed*
     python scripts/outcomes.py runs/t300/*/task4_seed* --out runs/t300/outcomes.md
+    python scripts/outcomes.py runs/maze/table15k_gp1_min500/O_medium_*
 
 Evaluations made before the measures existed are skipped, and counted.
 """
@@ -25,6 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from maze.evaluate import OUTCOMES as MAZE_OUTCOMES  # noqa: E402
 from xrobot.evaluate import OUTCOMES  # noqa: E402
 
 
@@ -72,6 +79,14 @@ def row(name: str, robot: str, episodes: list[dict]) -> str:
             f" | {_median_cm(won)} | {_median_cm(lost)} | {_offsets_cm(lost)} |")
 
 
+def maze_row(name: str, domain: str, episodes: list[dict]) -> str:
+    counts = [sum(e["outcome"] == o for e in episodes) for o in MAZE_OUTCOMES]
+    lost = [e for e in episodes if not e["success"]]
+    cells = [f"{np.median([e[k] for e in lost]):g}" if lost else "-"
+             for k in ("start_cells_to_goal", "closest_cells_to_goal", "end_cells_to_goal")]
+    return f"| {name} | {domain} | {len(episodes)} | " + " | ".join(map(str, counts + cells)) + " |"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+", type=Path, help="run directories")
@@ -86,21 +101,35 @@ def main(argv: list[str] | None = None) -> int:
              "| failures: grip site above the cube (cm, median) | failures: beside it (cm, median; x, y: "
              "signed world-frame medians) |",
              "|---|---|---|" + "---|" * len(OUTCOMES) + "---|---|---|---|"]
+    maze_lines = ["| maze run / evaluation | domain | episodes | " + " | ".join(MAZE_OUTCOMES) +
+                  " | failures: cells from the goal at the start (median) | at the closest | at the end |",
+                  "|---|---|---|" + "---|" * len(MAZE_OUTCOMES) + "---|---|---|"]
     pooled: dict[str, list[dict]] = {}
+    maze_pooled: dict[str, list[dict]] = {}
     skipped = 0
     for run in a.runs:
         for label, ev in evaluations(run):
             if "outcome" not in ev["episodes"][0]:
                 skipped += 1
                 continue
+            if "maze" in ev:
+                maze_lines.append(maze_row(f"{run} / {label}", ev["domain"], ev["episodes"]))
+                maze_pooled.setdefault(f"{ev['maze']}/{ev['domain']}", []).extend(ev["episodes"])
+                continue
             robot = ev["robot"]
             lines.append(row(f"{run} / {label}", robot, ev["episodes"]))
             pooled.setdefault(robot, []).extend(ev["episodes"])
     for robot, episodes in pooled.items():
         lines.append(row("**all**", robot, episodes))
+    for domain, episodes in maze_pooled.items():
+        maze_lines.append(maze_row("**all**", domain, episodes))
+    if not pooled:
+        lines = []
+    if maze_pooled:
+        lines += ([""] if lines else []) + maze_lines
     if skipped:
         lines += ["", f"{skipped} evaluation(s) without the episode measures skipped (re-evaluate them "
-                      f"with `xrobot evaluate RUN_DIR`)."]
+                      f"with `xrobot evaluate RUN_DIR` or `xrobot maze evaluate RUN_DIR`)."]
     text = "\n".join(lines)
     print(text)
     if a.out:

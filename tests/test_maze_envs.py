@@ -173,3 +173,23 @@ def test_ant_domain_is_antmaze_with_the_papers_29_dims():
     layout = env.obs_dict(obs)
     assert [v.shape[-1] for v in layout.values()] == [2, 13, 14]
     env.close()
+
+
+@pytest.mark.parametrize("maze", ["umaze", "medium"])
+@pytest.mark.parametrize("scale", [1.0, 4.0])
+def test_cell_at_inverts_cell_center_anywhere_in_the_cell(maze, scale):
+    rng = np.random.default_rng(0)
+    for c in free_cells(maze):
+        centre = cell_center(maze, c, scale)
+        assert E.cell_at(maze, centre, scale) == c
+        for off in rng.uniform(-0.49, 0.49, size=(5, 2)) * scale:  # anywhere inside, not on the edge
+            assert E.cell_at(maze, centre + off, scale) == c
+    # beyond the grid: the nearest border cell
+    assert E.cell_at(maze, (-1e3, 1e3), scale) == (0, 0)
+
+
+def test_env_cell_follows_the_agent():
+    env = MazeDomainEnv("umaze", "point")
+    env.reset(0, seed=1, start_cell=(3, 2))
+    assert env.cell == (3, 2)
+    env.close()

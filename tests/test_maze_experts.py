@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from maze.envs import MazeDomainEnv, free_cells
-from maze.experts import bfs_path, run_expert_episode
+from maze.experts import bfs_path, cell_distances, run_expert_episode
 
 
 def test_bfs_path_is_shortest_and_connected():
@@ -14,6 +14,18 @@ def test_bfs_path_is_shortest_and_connected():
     assert path == [(1, 1), (1, 2), (1, 3), (2, 3), (3, 3), (3, 2), (3, 1)]
     for a, b in zip(path, path[1:]):
         assert abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1
+
+
+@pytest.mark.parametrize("maze", ["umaze", "medium"])
+def test_cell_distances_are_bfs_path_lengths(maze):
+    cells = free_cells(maze)
+    for goal in cells[::5]:
+        dist = cell_distances(maze, goal)
+        assert set(dist) == set(cells) and dist[goal] == 0
+        for c in cells:
+            assert dist[c] == len(bfs_path(maze, c, goal)) - 1
+    with pytest.raises(TypeError):  # cached, so read-only
+        dist[goal] = 5
 
 
 @pytest.mark.parametrize("maze", ["umaze", "medium"])

@@ -39,6 +39,8 @@ def test_run_directory_is_complete(tiny_run):
     assert cfg.target_goal == 4 and cfg.proxy_goals == [0, 1, 2, 3, 5, 6]
     m = json.loads((run / "metrics.json").read_text())
     assert m["evaluation"]["num_episodes"] == 2 and 0.0 <= m["success_rate"] <= 1.0
+    assert sum(m["evaluation"]["outcomes"].values()) == 2
+    assert {e["outcome"] for e in m["evaluation"]["episodes"]} <= set(m["evaluation"]["outcomes"])
     assert set(m["phases"]) >= {"data", "align", "adapt", "evaluate", "align_no_adv", "alignment_score",
                                 "latent_picture"}
     assert m["phases"]["data"]["samples"]["tgt_proxy"] > 0
@@ -49,6 +51,7 @@ def test_run_directory_is_complete(tiny_run):
     html = (run / "report.html").read_text()
     assert "Latent space" in html and 'src="latent.svg"' in html and "videos/" in html
     assert "alignment score" in html and "<line" in (run / "latent.svg").read_text()
+    assert "zero-shot outcomes" in html and "source outcomes" in html
     # the checkpoint is self-contained and acts in both domains
     policy = load_checkpoint(run / "checkpoint.pt")
     assert policy.meta["domains"] == {"point": 0, "point-swap-neg": 1} and policy.meta["target_goal"] == 4

@@ -382,6 +382,30 @@ def test_outcomes_script_counts_every_evaluation_of_the_runs(tmp_path, capsys):
     assert "not a run directory" in capsys.readouterr().err
 
 
+def test_outcomes_script_tabulates_maze_runs_in_cells(tmp_path):
+    import json
+
+    from maze.evaluate import episode_outcome
+
+    def ep(i, success, start, closest, end):
+        return {"index": i, "seed": i, "success": success, "unstable": False, "length": 9, "video": None,
+                "start_cells_to_goal": start, "closest_cells_to_goal": closest, "end_cells_to_goal": end,
+                "outcome": episode_outcome(success, False, start, closest)}
+
+    eps = [ep(0, True, 4, 0, 0), ep(1, False, 6, 1, 2), ep(2, False, 5, 3, 3), ep(3, False, 2, 2, 4)]
+    run = tmp_path / "O_medium"
+    run.mkdir()
+    (run / "metrics.json").write_text(json.dumps({"evaluation": {
+        "robot": "point-swap", "domain": "point-swap", "maze": "medium", "task_id": 25, "episodes": eps}}))
+    out = tmp_path / "outcomes.md"
+    assert _load("outcomes").main([str(run), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| maze run / evaluation | domain |" in text and "| run / evaluation | robot |" not in text
+    # success, near, partway, no_progress, fell; failures' medians at the start, closest, end
+    assert f"| {run} / run | point-swap | 4 | 1 | 1 | 1 | 1 | 0 | 5 | 2 | 3 |" in text
+    assert "| **all** | medium/point-swap | 4 |" in text
+
+
 def test_action_frames_recovers_a_known_gain_and_skips_each_demos_last_step(monkeypatch, capsys):
     """Synthetic demos where the gripper moves exactly ``gain * action`` per step: the script must
     report correlation 1 and that gain per axis. The last step of each demo (whose next state

@@ -150,7 +150,8 @@ def _add_evaluate(sub) -> None:
 
 
 def _cmd_evaluate(args) -> int:
-    from xrobot.transfer import evaluate_run, outcome_text
+    from xrobot.report import outcome_text
+    from xrobot.transfer import evaluate_run
 
     res = evaluate_run(args.run_dir, robot=args.robot, task=args.task, episodes=args.episodes,
                        video=0 if args.no_video else args.video, seed=args.seed,

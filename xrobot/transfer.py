@@ -31,7 +31,7 @@ from xrobot.align.config import ALIGN_LOSSES
 from xrobot.envs.robots import MODEL_VERSION, check_controller, check_robot
 from xrobot.envs.tasks import NUM_TASKS, check_task
 from xrobot.errors import XRobotError, bad_choice
-from xrobot.report import RunDir, epoch_progress, format_rows
+from xrobot.report import RunDir, epoch_progress, format_rows, outcome_text
 
 __all__ = ["METHODS", "TransferConfig", "run_transfer", "evaluate_run", "RunDir", "summary_text"]
 
@@ -529,12 +529,6 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
     if metrics.get("incomplete"):
         rows.append(("status", "INCOMPLETE (interrupted)"))
     return rows
-
-
-def outcome_text(outcomes: dict[str, int]) -> str:
-    """``"17 success, 3 missed, 8 no_grasp"``: the non-zero counts of an evaluation's outcomes
-    (:data:`xrobot.evaluate.OUTCOMES`), in their order."""
-    return ", ".join(f"{n} {name}" for name, n in outcomes.items() if n) or "none"
 
 
 def summary_text(metrics: dict) -> str:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from typing import Callable, Sequence
 
-__all__ = ["epoch_progress", "format_rows"]
+__all__ = ["epoch_progress", "format_rows", "outcome_text"]
 
 SHOWN = ("bc_loss", "adv_loss", "disc_accuracy")
 
@@ -34,3 +34,10 @@ def format_rows(rows: Sequence[tuple[str, object]]) -> str:
     """``key  value`` lines, keys padded to one column."""
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def outcome_text(outcomes: dict[str, int]) -> str:
+    """``"17 success, 3 missed, 8 no_grasp"``: the non-zero counts of an evaluation's outcomes
+    (the robot's :data:`xrobot.evaluate.OUTCOMES` or the maze's :data:`maze.evaluate.OUTCOMES`),
+    in their order."""
+    return ", ".join(f"{n} {name}" for name, n in outcomes.items() if n) or "none"

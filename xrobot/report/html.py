@@ -62,7 +62,8 @@ def write_report(run_dir: str | os.PathLike, metrics: dict, config: dict,
     for ep in evaluation.get("episodes", []):
         if ep.get("video"):
             rel = os.path.relpath(ep["video"], run_dir)
-            verdict = "unstable" if ep["unstable"] else ("success" if ep["success"] else "failure")
+            verdict = ep.get("outcome") or ("unstable" if ep["unstable"] else
+                                            ("success" if ep["success"] else "failure"))
             videos.append(f'<figure><video src="{html.escape(rel)}" controls muted loop preload="metadata" '
                           f'width="192"></video><figcaption>episode {ep["index"]}: {verdict}</figcaption></figure>')
     chart_html = "".join(svg_line_chart(series, title) for title, series in charts)
