@@ -311,6 +311,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
         c = cells.setdefault((r["setting"], r["maze"], r["variant"]), {"success": [], "source": [], "mse": [],
                                                                         "mse0": []})
         c["success"].append(m["success_rate"])
+        if "outcomes" in (m.get("evaluation") or {}):
+            c.setdefault("outcomes", []).append(m["evaluation"]["outcomes"])
         if "source_success_rate" in m:
             c["source"].append(m["source_success_rate"])
         if "alignment" in m:
@@ -356,6 +358,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
             verdict = "—" if ours_best is None else ("yes" if ours_best >= best - 1e-9 else "no")
             a.append(f"| {s.title} ({maze}) | " + " | ".join(_fmt(h) for h in here) + " | " +
                      " | ".join(_paper(ref, m) for m in paper_methods) + f" | {best:.2f} | {verdict} |")
+    a += outcome_lines([(get_setting(k.strip()), maze) for k in args.settings.split(",")
+                        for maze in args.mazes.split(",")], methods, cells)
     a += ["", "Source-domain success of the same adapted policies (reference, not in the paper):", "",
           "| Task | " + " | ".join(methods) + " |", "|" + "---|" * (len(methods) + 1)]
     for key in args.settings.split(","):
@@ -399,6 +403,30 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
     return "\n".join(a)
 
 
+def outcome_lines(rows: list[tuple], labels: list[str], cells: dict) -> list[str]:
+    """Markdown lines: how the zero-shot episodes of each (setting, maze) x variant ended
+    (``maze.evaluate.OUTCOMES``), as fractions of their episodes over the runs that recorded them;
+    no lines when no run has them (runs evaluated before the measures existed)."""
+    from maze.evaluate import OUTCOMES
+
+    body = []
+    for s, maze in rows:
+        for v in labels:
+            have = cells.get((s.key, maze, v), {}).get("outcomes", [])
+            if have:
+                total = {o: sum(h.get(o, 0) for h in have) for o in OUTCOMES}
+                n = sum(total.values())
+                body.append(f"| {s.title} ({maze}) | {v} | " + " | ".join(f"{total[o] / n:.2f}" for o in OUTCOMES)
+                            + f" | {n} |")
+    if not body:
+        return []
+    return ["", "How the zero-shot episodes ended (fraction of the episodes; near: came within one cell "
+                "of the goal; partway: closer than the start, never within one cell; no_progress: never "
+                "closer than the start cell; cells of the maze's shortest paths):", "",
+            "| Task | variant | " + " | ".join(OUTCOMES) + " | episodes |", "|" + "---|" * (len(OUTCOMES) + 3)
+            ] + body
+
+
 def ablation_table(args, runs: list[dict], cells: dict, done: dict) -> list[str]:
     """``--table``'s lines: zero-shot success per variant here beside the paper's, then the source
     domain's success and the alignment score of the same runs."""
@@ -413,6 +441,7 @@ def ablation_table(args, runs: list[dict], cells: dict, done: dict) -> list[str]
         a.append(f"| {s.title} ({maze}) | " +
                  " | ".join(_fmt(cells.get((s.key, maze, v), {}).get("success", [])) for v in labels) + " | " +
                  " | ".join(_paper(ref, v) for v in labels) + " |")
+    a += outcome_lines(rows, labels, cells)
     a += ["", "Source-domain success of the same adapted policies (not in the paper):", "",
           "| Task | " + " | ".join(labels) + " |", "|" + "---|" * (len(labels) + 1)]
     for s, maze in rows:

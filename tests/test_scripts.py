@@ -276,12 +276,18 @@ def test_maze_table_ablation_report_puts_each_variant_beside_the_paper(tmp_path)
         if (run["variant"], run["seed"]) in rates:
             run["dir"].mkdir()
             (run["dir"] / "status.json").write_text(json.dumps({"state": "complete"}))
+            outcomes = ({"success": 9, "near": 0, "partway": 1, "no_progress": 0, "fell": 0}
+                        if run["variant"] == "ours" else None)  # the no-BC run predates the measures
             (run["dir"] / "metrics.json").write_text(json.dumps({
                 "success_rate": rates[run["variant"], run["seed"]], "source_success_rate": 1.0,
-                "phases": {"align": {"seconds": 30.0}}}))
+                "phases": {"align": {"seconds": 30.0}},
+                "evaluation": {"outcomes": outcomes} if outcomes else {}}))
     assert table.main(argv) == 0
     text = (tmp_path / "t.md").read_text()
     assert "Runs complete: 3/8; summed run wall time 1.5 min" in text
+    # outcomes pooled over the runs that recorded them; a variant without any gets no row
+    assert "| Maze2D-O (medium) | ours | 0.90 | 0.00 | 0.10 | 0.00 | 0.00 | 20 |" in text
+    assert "| Maze2D-O (medium) | ours (no BC) |" not in text
     assert ("| Maze2D-O (medium) | 0.80 ± 0.10 (n=2) | 0.00 ± 0.00 (n=1) | — | — | 0.97 ± 0.07 | "
             "0.03 ± 0.05 | 0.54 ± 0.40 | 0.03 ± 0.04 |") in text
     assert "| Maze2D-O (medium) | 1.00 ± 0.00 (n=2) | 1.00 ± 0.00 (n=1) | — | — |" in text
