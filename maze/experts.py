@@ -46,6 +46,16 @@ ANT_SWITCH_AHEAD = 0.3
 DEFAULT_WALKER = Path(__file__).resolve().parents[1] / "assets" / "ant_walker.npz"
 
 
+def _free_neighbours(m: list[list], c: tuple[int, int]) -> list[tuple[int, int]]:
+    """The free cells 4-connected to ``c`` in map ``m``, in a fixed order (down, up, right, left)."""
+    out = []
+    for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        n = (c[0] + di, c[1] + dj)
+        if 0 <= n[0] < len(m) and 0 <= n[1] < len(m[0]) and m[n[0]][n[1]] != 1:
+            out.append(n)
+    return out
+
+
 def bfs_path(maze: str, start: tuple[int, int], goal: tuple[int, int]) -> list[tuple[int, int]]:
     """Shortest 4-connected cell path from ``start`` to ``goal``, both included."""
     m = maze_map(maze)
@@ -56,9 +66,8 @@ def bfs_path(maze: str, start: tuple[int, int], goal: tuple[int, int]) -> list[t
         c = queue.popleft()
         if c == goal:
             break
-        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            n = (c[0] + di, c[1] + dj)
-            if 0 <= n[0] < len(m) and 0 <= n[1] < len(m[0]) and m[n[0]][n[1]] != 1 and n not in prev:
+        for n in _free_neighbours(m, c):
+            if n not in prev:
                 prev[n] = c
                 queue.append(n)
     if goal not in prev:
@@ -79,9 +88,8 @@ def cell_distances(maze: str, goal: tuple[int, int]) -> Mapping[tuple[int, int],
     queue = deque([goal])
     while queue:
         c = queue.popleft()
-        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            n = (c[0] + di, c[1] + dj)
-            if 0 <= n[0] < len(m) and 0 <= n[1] < len(m[0]) and m[n[0]][n[1]] != 1 and n not in dist:
+        for n in _free_neighbours(m, c):
+            if n not in dist:
                 dist[n] = dist[c] + 1
                 queue.append(n)
     return MappingProxyType(dist)
