@@ -183,9 +183,9 @@ WALKER_OBS_DIM = OBS_DIM + 2
 
 def ant_xml_path() -> Path:
     """The AntMaze ant (gymnasium-robotics' asset): the same body the maze runs, on a plane."""
-    import gymnasium_robotics
+    from maze.envs import import_gymnasium_robotics
 
-    return Path(gymnasium_robotics.__file__).parent / "envs" / "mujoco" / "assets" / "ant.xml"
+    return Path(import_gymnasium_robotics().__file__).parent / "envs" / "mujoco" / "assets" / "ant.xml"
 
 
 def learner_input(obs: np.ndarray, k: int, heading: np.ndarray) -> np.ndarray:

@@ -34,8 +34,12 @@ as a failure, when its torso leaves Ant-v5's healthy height range (flipped over:
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import re
+import sys
+from types import ModuleType
 
 import numpy as np
 
@@ -44,7 +48,7 @@ from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["free_cells", "num_tasks", "cell_of", "task_of", "parse_goal", "parse_goals",
            "cell_center", "cell_at", "MazeDomainEnv", "make_env", "maze_map", "DEFAULT_TARGET_GOALS",
-           "POSITION_NOISE"]
+           "POSITION_NOISE", "import_gymnasium_robotics"]
 
 #: Half-width (m) of the uniform noise on the start and goal positions (PointMaze's own).
 POSITION_NOISE = 0.25
@@ -57,8 +61,35 @@ ANT_HEALTHY_Z = (0.2, 1.0)
 DEFAULT_TARGET_GOALS = {"umaze": (4, 0, 3), "medium": (25, 3, 21)}
 
 
+def import_gymnasium_robotics() -> ModuleType:
+    """``gymnasium_robotics``, imported without the notice it prints on import.
+
+    Versions 1.2.1-1.4.2 print a farama-notifications message to stderr about their Adroit hand
+    envs' rewards on every import, which lands in every maze command's log although xrobot uses
+    no Adroit env. Only that message is dropped: anything else written to stderr during the import
+    is passed on, and an import error is raised as usual."""
+    if "gymnasium_robotics" in sys.modules:
+        return sys.modules["gymnasium_robotics"]
+    captured = io.StringIO()
+    with contextlib.redirect_stderr(captured):
+        import gymnasium_robotics
+    text = captured.getvalue()
+    try:
+        from farama_notifications import notifications
+
+        notice = notifications.get("gymnasium_robotics", {}).get(gymnasium_robotics.__version__)
+    except ImportError:  # the package prints nothing without it
+        notice = None
+    if notice:
+        text = text.replace(notice + "\n", "", 1)
+    if text:
+        sys.stderr.write(text)
+    return gymnasium_robotics
+
+
 def maze_map(maze: str) -> list[list]:
     """The maze's ``maze_map`` (1 = wall), straight from gymnasium-robotics' registration."""
+    import_gymnasium_robotics()
     from gymnasium_robotics.envs.maze import maps
 
     return {"umaze": maps.U_MAZE, "medium": maps.MEDIUM_MAZE}[get_maze(maze).name]
@@ -155,9 +186,8 @@ class MazeDomainEnv:
 
     def __init__(self, maze: str, domain: str | DomainDef, render: bool = False, image_size: int = 192):
         import gymnasium as gym
-        import gymnasium_robotics
 
-        gym.register_envs(gymnasium_robotics)
+        gym.register_envs(import_gymnasium_robotics())
         self.maze: MazeDef = get_maze(maze)
         self.domain: DomainDef = get_domain(domain) if isinstance(domain, str) else domain.validate()
         self.agent: AgentMaze = self.maze.for_agent(self.domain.agent)

@@ -16,10 +16,9 @@ mujoco = pytest.importorskip("mujoco")
 
 @pytest.fixture(scope="module")
 def ant_model():
-    import gymnasium_robotics
+    from maze.ant import ant_xml_path
 
-    xml = Path(gymnasium_robotics.__file__).parent / "envs" / "mujoco" / "assets" / "ant.xml"
-    return mujoco.MjModel.from_xml_path(str(xml))
+    return mujoco.MjModel.from_xml_path(str(ant_xml_path()))
 
 
 def _random_state(model, rng):

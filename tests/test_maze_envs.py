@@ -193,3 +193,17 @@ def test_env_cell_follows_the_agent():
     env.reset(0, seed=1, start_cell=(3, 2))
     assert env.cell == (3, 2)
     env.close()
+
+
+def test_gymnasium_robotics_imports_without_its_adroit_notice():
+    """A fresh interpreter building a maze env writes nothing to stderr: gymnasium-robotics'
+    farama-notifications notice is dropped (``import_gymnasium_robotics``)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = "from maze.envs import MazeDomainEnv; MazeDomainEnv('umaze', 'point').reset(0, 1)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "Adroit" not in out.stderr and out.stderr.strip() == "", out.stderr
