@@ -18,7 +18,7 @@ __all__ = ["add_maze_commands", "main", "QUICK"]
 
 #: ``--quick``: a first run in about a minute on a laptop CPU.
 QUICK = {"scale": "tiny", "align_epochs": 3, "adapt_epochs": 3, "max_steps_per_epoch": 100,
-         "episodes": 10, "video": 2}
+         "episodes": 10, "video": 2, "proxy_check_episodes": 5}
 
 
 def add_maze_commands(subparsers) -> argparse.ArgumentParser:
@@ -71,6 +71,11 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
                    help="reference episodes on the source domain (default as --episodes; 0 skips)")
     t.add_argument("--video", type=int, default=None, metavar="N", help="videos of the first N episodes (default 4)")
     t.add_argument("--no-video", action="store_true")
+    t.add_argument("--proxy-check-episodes", type=int, default=None, metavar="N",
+                   help="roll the aligned model out, before adaptation, for N episodes per proxy goal and "
+                        "domain: did the alignment learn the proxy tasks? (default 10; 0 skips)")
+    t.add_argument("--proxy-check-goals", type=int, default=None, metavar="K",
+                   help="how many proxy goals that check runs on (default 3)")
     t.add_argument("--out", default=None, help="run directory (default runs/maze/<name>)")
     t.add_argument("--data-dir", default="data/maze")
     t.add_argument("--expert-noise", type=float, default=None, metavar="STD",
@@ -166,8 +171,8 @@ def _cmd_transfer(args) -> int:
     given = {"scale": args.scale, "demos": args.demos, "align_epochs": args.align_epochs,
              "adapt_epochs": args.adapt_epochs, "max_steps_per_epoch": args.max_steps_per_epoch,
              "min_steps_per_epoch": args.min_steps_per_epoch, "episodes": args.episodes,
-             "source_episodes": args.source_episodes,
-             "lr": args.lr, "batch_size": args.batch_size, "width": args.width,
+             "source_episodes": args.source_episodes, "proxy_check_episodes": args.proxy_check_episodes,
+             "proxy_check_goals": args.proxy_check_goals, "lr": args.lr, "batch_size": args.batch_size, "width": args.width,
              "video": 0 if args.no_video else args.video}
     base.update({k: v for k, v in given.items() if v is not None})
     cfg = MazeTransferConfig(setting=args.setting, maze=args.maze, method=args.method,

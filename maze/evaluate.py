@@ -10,7 +10,8 @@ start cell: lost from the first step); ``fell`` (the ant flipped over before the
 
 :func:`evaluate_policy_on` rolls any ``act(obs) -> action`` out (the transfer run, the BC
 reference, a reloaded checkpoint); :func:`evaluate_maze_run` re-evaluates a run from its directory
-alone (``xrobot maze evaluate``). Episode seeds come from :func:`eval_seed`, apart from the demo
+alone (``xrobot maze evaluate``); :func:`proxy_check` rolls the aligned model out on a few proxy
+goals in every domain (a transfer run's ``proxy_check`` phase). Episode seeds come from :func:`eval_seed`, apart from the demo
 seeds, so no evaluation start is a training start.
 """
 
@@ -29,7 +30,8 @@ from maze.settings import TARGET
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.report import RunDir
 
-__all__ = ["eval_seed", "evaluate_policy_on", "evaluate_maze_run", "episode_outcome", "OUTCOMES"]
+__all__ = ["eval_seed", "evaluate_policy_on", "evaluate_maze_run", "episode_outcome", "OUTCOMES", "proxy_check",
+           "spread_goals"]
 
 OUTCOMES = ("success", "near", "partway", "no_progress", "fell")
 
@@ -156,6 +158,35 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
             "success_rate": rate, "success_rate_all": rate, "num_episodes": episodes, "num_unstable": 0,
             "outcomes": {o: sum(e["outcome"] == o for e in eps) for o in OUTCOMES},
             "mean_length": float(length.mean()), "seconds": time.time() - t0, "episodes": eps}
+
+
+def spread_goals(goals: list[int], k: int) -> list[int]:
+    """``k`` of ``goals`` spread evenly over the list (its first and last among them when k > 1)."""
+    if not 1 <= k <= len(goals):
+        raise XRobotError(f"need 1 to {len(goals)} goals to spread, got {k}")
+    if k == 1:
+        return [goals[len(goals) // 2]]
+    return [goals[round(i * (len(goals) - 1) / (k - 1))] for i in range(k)]
+
+
+def proxy_check(act, maze: str, domains: dict[str, int], goals: list[int], episodes: int,
+                seed: int = 0) -> dict:
+    """Success of ``act(obs, domain_index, goal)`` on proxy ``goals`` in each domain.
+
+    Run on the model as alignment left it, this asks whether the alignment phase's behavioural
+    cloning learnt the proxy tasks at all, in each domain, before anything is transferred: the
+    target task cannot cross better than the proxies it is aligned on were learnt (on Maze-D
+    medium at the CPU budget they were not, maze/RESULTS.md session 14). Returns per domain the
+    mean success rate and, per goal, its success rate and outcome counts."""
+    out: dict = {"goals": list(goals), "episodes": episodes, "domains": {}}
+    for name, d in domains.items():
+        per_goal = {}
+        for g in goals:
+            r = evaluate_policy_on(lambda o, d=d, g=g: act(o, d, g), maze, name, g, episodes, seed)
+            per_goal[str(g)] = {"success_rate": r["success_rate"], "outcomes": r["outcomes"]}
+        out["domains"][name] = {"success_rate": float(np.mean([v["success_rate"] for v in per_goal.values()])),
+                                "goals": per_goal}
+    return out
 
 
 def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goal=None,

@@ -10,14 +10,14 @@ The run directory has the robot case's shape (:class:`xrobot.report.RunDir`)::
     aligned.pt       the model as alignment left it (ours / ours-s), for ``--align-from``
     align_state.pt   while aligning: the training state after the last epoch (removed once aligned.pt
                      is written); rerunning an interrupted run continues from it, or from aligned.pt
-    metrics.json     success rates with their episodes, losses per epoch, discriminator accuracy,
+    metrics.json     success rates with their episodes, the aligned model's on proxy goals, losses per epoch, discriminator accuracy,
                      wall time per phase, throughput, alignment score, latent-space picture info
     videos/          one mp4 per recorded evaluation episode (target domain)
     latent.svg       latent states of both domains in 2-D (t-SNE), lines join corresponding pairs
     report.html      xrobot.report's page, plus the latent picture and the alignment score
 
-Phases: data (collect what is missing, load) -> align (proxy goals, both domains) -> adapt
-(source domain, target goal) -> checkpoint -> evaluate (target domain zero-shot; also the source
+Phases: data (collect what is missing, load) -> align (proxy goals, both domains) -> proxy check
+(the aligned model on a few proxy goals in both domains) -> adapt (source domain, target goal) -> checkpoint -> evaluate (target domain zero-shot; also the source
 domain, for reference) -> alignment score (Table 1; settings with a known correspondence) ->
 latent picture (optionally beside a lam = 0 twin, Fig. 4 / 7).
 
@@ -38,7 +38,7 @@ import numpy as np
 from maze.collect import collect, default_demo_path, demos_per_goal, env_args, MazeCollectConfig, SCALES
 from maze.diagnostics import action_transfer, alignment_score, latent_picture
 from maze.envs import DEFAULT_TARGET_GOALS, cell_of, free_cells, num_tasks, parse_goal
-from maze.evaluate import evaluate_policy_on
+from maze.evaluate import evaluate_policy_on, proxy_check, spread_goals
 from maze.experts import default_walker
 from maze.settings import SOURCE, TARGET, get_maze, get_setting
 from xrobot import __version__
@@ -85,6 +85,12 @@ class MazeTransferConfig:
     """Reference evaluation episodes on the source domain (None: as ``episodes``; 0: skip)."""
     video: int | None = 4
     """Record the first N target-domain episodes (None: all, 0: none)."""
+    proxy_check_episodes: int = 10
+    """Episodes per proxy goal and domain on which the model is rolled out as alignment left it,
+    before adaptation (``ours`` / ``ours-s``; 0: skip). It says whether the alignment's BC learnt
+    the proxy tasks in each domain at all: a target task does not cross better than that."""
+    proxy_check_goals: int = 3
+    """How many proxy goals the check runs on, spread over the proxy goal ids."""
     out: str | None = None
     """Run directory; default ``runs/maze/<setting>_<maze>_<method>_lam<lam>_goal<k>_seed<s>``."""
     data_dir: str = "data/maze"
@@ -150,6 +156,11 @@ class MazeTransferConfig:
                 raise XRobotError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
         if self.source_episodes < 0 or (self.video is not None and self.video < 0):
             raise XRobotError("--source-episodes and --video must be >= 0")
+        if self.proxy_check_episodes < 0:
+            raise XRobotError(f"--proxy-check-episodes must be >= 0, got {self.proxy_check_episodes}")
+        if not 1 <= self.proxy_check_goals <= num_tasks(self.maze) - 1:
+            raise XRobotError(f"--proxy-check-goals must be in 1..{num_tasks(self.maze) - 1} (the {self.maze} "
+                              f"maze's proxy goals), got {self.proxy_check_goals}")
         if not self.lam >= 0:
             raise XRobotError(f"--lam must be >= 0, got {self.lam}")
         if self.align_loss not in ALIGN_LOSSES:
@@ -350,6 +361,13 @@ def _run(cfg: MazeTransferConfig) -> dict:
             save_alignment(run.aligned, model, acfg, normalizers, cfg._alignment_key(),
                            metrics["phases"]["align"], xrobot_version=__version__)
             state.unlink(missing_ok=True)  # aligned.pt holds everything the rest of the run needs
+        if cfg.method != "gama" and cfg.proxy_check_episodes:
+            t = time.time()
+            checked = LoadedPolicy(model, acfg, normalizers, device=device)
+            metrics["proxy_check"] = proxy_check(
+                lambda o, d, g: checked.act(o, domain=d, task=g), cfg.maze, {s.source: SOURCE, s.target: TARGET},
+                spread_goals(cfg.proxy_goals, cfg.proxy_check_goals), cfg.proxy_check_episodes, cfg.seed)
+            done("proxy_check", t)
         if cfg.method != "gama":
             t = time.time()
             hist = adapt(model, src_target_n, acfg, progress=epoch_progress("adapt", cfg.progress))
@@ -489,6 +507,11 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
                              f"median {np.median([e['start_cells_to_goal'] for e in lost]):g} at the start, "
                              f"{np.median([e['closest_cells_to_goal'] for e in lost]):g} at the closest, "
                              f"{np.median([e['end_cells_to_goal'] for e in lost]):g} at the end"))
+    if "proxy_check" in metrics:
+        pc = metrics["proxy_check"]
+        rows.append(("aligned model on proxy goals", ", ".join(
+            f"{name} {v['success_rate']:.2f}" for name, v in pc["domains"].items())
+            + f" (goals {', '.join(map(str, pc['goals']))}; {pc['episodes']} episodes each, before adaptation)"))
     if "source_success_rate" in metrics:
         rows.append(("success rate on the source domain", f"{metrics['source_success_rate']:.3f}"))
         if "outcomes" in metrics.get("source_evaluation", {}):
@@ -513,7 +536,7 @@ def summary_rows(metrics: dict) -> list[tuple[str, object]]:
         rows.append(("final discriminator accuracy", f"{al['disc_accuracy'][-1]:.3f}"))
     if al.get("samples_per_s"):
         rows.append(("alignment throughput", f"{np.mean(al['samples_per_s']):.0f} samples/s"))
-    for name in ("data", "align", "adapt", "evaluate", "align_no_adv", "alignment_score", "latent_picture"):
+    for name in ("data", "align", "proxy_check", "adapt", "evaluate", "align_no_adv", "alignment_score", "latent_picture"):
         if name in ph:
             rows.append((f"{name} time", f"{ph[name]['seconds']:.1f} s"))
     if metrics.get("incomplete"):

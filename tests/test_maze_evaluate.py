@@ -8,6 +8,7 @@ import pytest
 from maze.envs import MazeDomainEnv, cell_at, cell_center, cell_of
 from maze.evaluate import OUTCOMES, episode_outcome, evaluate_policy_on
 from maze.experts import bfs_path, cell_distances
+from xrobot.errors import XRobotError
 
 
 @pytest.mark.parametrize("args,outcome", [
@@ -55,3 +56,15 @@ def test_expert_episodes_succeed_and_idle_ones_make_no_progress():
         assert tuple(ep["end_cell"]) == tuple(ep["start_cell"])
         assert ep["outcome"] == ("near" if d <= 1 else "no_progress")
         assert ep["length"] == MazeDomainEnv("umaze", "point").horizon
+
+
+def test_spread_goals_takes_both_ends_and_even_steps():
+    from maze.evaluate import spread_goals
+
+    medium_proxies = [k for k in range(26) if k != 25]
+    assert spread_goals(medium_proxies, 3) == [0, 12, 24]
+    assert spread_goals([0, 1, 2, 3, 5, 6], 2) == [0, 6]
+    assert spread_goals([0, 1, 2, 3, 5, 6], 6) == [0, 1, 2, 3, 5, 6]
+    assert spread_goals([0, 1, 2, 3, 5, 6], 1) == [3]
+    with pytest.raises(XRobotError, match="need 1 to 6 goals to spread, got 0"):
+        spread_goals([0, 1, 2, 3, 5, 6], 0)

@@ -21,7 +21,7 @@ def tiny_run(tmp_path_factory):
                              seed=1, episodes=2, source_episodes=1, video=1, out=str(root / "run"),
                              data_dir=str(root / "data"), device="cpu", align_epochs=1, adapt_epochs=1,
                              max_steps_per_epoch=2, compare_no_adv=True, score_steps=20, embedding="pca",
-                             threads=1, progress=False)
+                             proxy_check_episodes=2, proxy_check_goals=2, threads=1, progress=False)
     return cfg, run_maze_transfer(cfg)
 
 
@@ -52,6 +52,14 @@ def test_run_directory_is_complete(tiny_run):
     assert "Latent space" in html and 'src="latent.svg"' in html and "videos/" in html
     assert "alignment score" in html and "<line" in (run / "latent.svg").read_text()
     assert "zero-shot outcomes" in html and "source outcomes" in html
+    # the aligned model, before adaptation, on two proxy goals spread over the six, in both domains
+    pc = m["proxy_check"]
+    assert "proxy_check" in m["phases"] and pc["goals"] == [0, 6] and pc["episodes"] == 2
+    assert set(pc["domains"]) == {"point", "point-swap-neg"}
+    for d in pc["domains"].values():
+        assert set(d["goals"]) == {"0", "6"} and 0.0 <= d["success_rate"] <= 1.0
+        assert all(sum(g["outcomes"].values()) == 2 for g in d["goals"].values())
+    assert "aligned model on proxy goals" in html
     # the checkpoint is self-contained and acts in both domains
     policy = load_checkpoint(run / "checkpoint.pt")
     assert policy.meta["domains"] == {"point": 0, "point-swap-neg": 1} and policy.meta["target_goal"] == 4
@@ -180,6 +188,25 @@ def test_gama_config_matches_the_method_budget():
     assert g.lr == 1e-4  # GAMA's own (App. C.4), not the Maze-D preset's 2e-4
 
 
+def test_the_proxy_check_leaves_training_untouched(tiny_run, tmp_path):
+    """The check rolls the aligned model out between alignment and adaptation; the adapted
+    checkpoint is bit-identical with it skipped (it draws on no training randomness)."""
+    import dataclasses
+
+    import torch
+
+    from xrobot.report import RunDir
+
+    cfg, _ = tiny_run
+    skipped = dataclasses.replace(cfg, out=str(tmp_path / "skipped"), proxy_check_episodes=0, episodes=1,
+                                  source_episodes=0, video=0, compare_no_adv=False, picture=False, score=False)
+    m = run_maze_transfer(skipped)
+    assert "proxy_check" not in m and "proxy_check" not in m["phases"]
+    first = torch.load(RunDir(cfg.out).checkpoint, weights_only=True)["model_state"]
+    second = torch.load(RunDir(skipped.out).checkpoint, weights_only=True)["model_state"]
+    assert all(torch.equal(first[k], second[k]) for k in first)
+
+
 def test_bad_input_names_value_and_choices(capsys, tmp_path, monkeypatch):
     from maze.experts import default_walker
 
@@ -189,6 +216,10 @@ def test_bad_input_names_value_and_choices(capsys, tmp_path, monkeypatch):
         MazeTransferConfig(setting="Q").validate()
     with pytest.raises(XRobotError, match=r"free cell of maze 'medium' \(3, 1\)"):
         MazeTransferConfig(maze="medium", target_goal="3,1").validate()
+    with pytest.raises(XRobotError, match=r"--proxy-check-goals must be in 1\.\.6 .*got 7"):
+        MazeTransferConfig(proxy_check_goals=7).validate()
+    with pytest.raises(XRobotError, match=r"--proxy-check-episodes must be >= 0, got -1"):
+        MazeTransferConfig(proxy_check_episodes=-1).validate()
     monkeypatch.setenv("XROBOT_ANT_WALKER", str(tmp_path / "no_walker.npz"))
     default_walker.cache_clear()
     assert maze_main(["maze", "transfer", "--setting", "MR", "--data-dir", str(tmp_path / "d"),
