@@ -2,7 +2,7 @@
 
     xrobot maze collect  --setting OA --maze medium [--scale small | --episodes N] [--goals all]
     xrobot maze transfer --setting OA --maze medium --method ours --target-goal 25 --seed 0
-    xrobot maze evaluate RUN_DIR [--domain D] [--goal K] [--episodes N]
+    xrobot maze evaluate RUN_DIR [--domain D] [--goal K] [--episodes N] [--aligned]
     xrobot maze diagnose RUN_DIR   (offline action errors on the target goal, settings O / OA)
     xrobot maze expert   [--maze umaze,medium] [--domain point,point-noinertia] [--episodes 100]
 
@@ -117,6 +117,8 @@ def add_maze_commands(subparsers) -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=50)
     e.add_argument("--video", type=int, default=0, metavar="N")
     e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--aligned", action="store_true",
+                   help="the model as alignment left it (aligned.pt, before adaptation), e.g. on a proxy --goal")
     e.add_argument("--no-progress", action="store_true")
     e.set_defaults(func=_cmd_evaluate)
 
@@ -196,8 +198,10 @@ def _cmd_evaluate(args) -> int:
     from xrobot.report import outcome_text
 
     res = evaluate_maze_run(args.run_dir, domain=args.domain, goal=args.goal, episodes=args.episodes,
-                            video=args.video, seed=args.seed, progress=not args.no_progress)
-    print(f"{res['maze']}/{res['domain']} goal {res['task_id']} {tuple(res['goal_cell'])}: success rate "
+                            video=args.video, seed=args.seed, progress=not args.no_progress,
+                            aligned=args.aligned)
+    print(f"{res['maze']}/{res['domain']} goal {res['task_id']} {tuple(res['goal_cell'])}"
+          f"{' (aligned model)' if args.aligned else ''}: success rate "
           f"{res['success_rate']:.3f} over {res['num_episodes']} episodes in {res['seconds']:.1f} s; "
           f"episodes: {outcome_text(res['outcomes'])}")
     return 0

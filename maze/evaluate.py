@@ -191,14 +191,22 @@ def proxy_check(act, maze: str, domains: dict[str, int], goals: list[int], episo
 
 def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goal=None,
                       episodes: int = 50, video: int | None = 0, seed: int = 0,
-                      progress: bool = True, write: bool = True, device: str = "cpu") -> dict:
+                      progress: bool = True, write: bool = True, device: str = "cpu",
+                      aligned: bool = False) -> dict:
     """Evaluate a maze run's checkpoint on ``domain`` (default its target) and ``goal`` (default
-    its target goal) from the run directory alone."""
+    its target goal) from the run directory alone. ``aligned``: the model as alignment left it
+    (``aligned.pt``, before adaptation) instead, e.g. on a proxy goal, to see whether the
+    alignment learnt it (the run's proxy check, on any goal and as many episodes as wanted)."""
+    from xrobot.align import load_checkpoint
     from xrobot.align.runtime import torch_threads
 
     run = RunDir(run_dir)
     policy = run.load_policy(device)
     meta = policy.meta
+    if aligned:
+        if not run.aligned.exists():
+            raise XRobotError(f"{str(run.path)!r} has no {run.aligned.name} (GAMA runs have none)")
+        policy = load_checkpoint(run.aligned, device)
     if meta.get("kind") != "maze":
         raise XRobotError(f"{str(run.path)!r} is not a maze run (use `xrobot evaluate`)")
     domain = domain or meta["target"]
@@ -206,11 +214,13 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
         raise bad_choice("domain for this run", domain, list(meta["domains"]))
     goal = meta["target_goal"] if goal is None else parse_goal(meta["maze"], goal)
     d = meta["domains"][domain]
-    vdir = (run.videos if not write else run.path / "evaluations" / f"{domain}_goal{goal}_seed{seed}")
+    name = f"{'aligned_' if aligned else ''}{domain}_goal{goal}_seed{seed}"
+    vdir = (run.videos if not write else run.path / "evaluations" / name)
     label = f"{meta['setting']} {meta['method']} " if d == TARGET else f"{meta['setting']} source "
     with torch_threads(1):  # a batch of a few states per simulator step
         result = evaluate_policy_on(lambda o: policy.act(o, domain=d, task=goal), meta["maze"], domain, goal,
                                     episodes, seed, video, vdir, label=label, progress=progress)
+    result["model"] = "aligned" if aligned else "checkpoint"
     if write:
-        run.write_evaluation(f"{domain}_goal{goal}_seed{seed}", result)
+        run.write_evaluation(name, result)
     return result

@@ -55,7 +55,9 @@ def evaluations(run_dir: Path) -> list[tuple[str, dict]]:
 
 
 def _episodes_key(ev: dict) -> tuple:
-    return ev.get("robot"), ev.get("task_id"), tuple(e.get("seed") for e in ev["episodes"])
+    # a maze run's aligned model (``xrobot maze evaluate --aligned``) is another policy on the same episodes
+    return (ev.get("robot"), ev.get("task_id"), ev.get("model", "checkpoint"),
+            tuple(e.get("seed") for e in ev["episodes"]))
 
 
 def _median_cm(episodes: list[dict]) -> str:

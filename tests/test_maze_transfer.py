@@ -60,6 +60,11 @@ def test_run_directory_is_complete(tiny_run):
         assert set(d["goals"]) == {"0", "6"} and 0.0 <= d["success_rate"] <= 1.0
         assert all(sum(g["outcomes"].values()) == 2 for g in d["goals"].values())
     assert "aligned model on proxy goals" in html
+    # the same check from the run directory alone: the aligned model, on a proxy goal
+    again = evaluate_maze_run(run, domain="point", goal=6, episodes=2, seed=cfg.seed, progress=False,
+                              aligned=True)
+    assert again["model"] == "aligned" and again["outcomes"] == pc["domains"]["point"]["goals"]["6"]["outcomes"]
+    assert (run / "evaluations" / f"aligned_point_goal6_seed{cfg.seed}.json").is_file()
     # the checkpoint is self-contained and acts in both domains
     policy = load_checkpoint(run / "checkpoint.pt")
     assert policy.meta["domains"] == {"point": 0, "point-swap-neg": 1} and policy.meta["target_goal"] == 4
