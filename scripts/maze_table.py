@@ -315,6 +315,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
             c.setdefault("outcomes", []).append(m["evaluation"]["outcomes"])
         if "source_success_rate" in m:
             c["source"].append(m["source_success_rate"])
+        if "proxy_check" in m:  # domains in the order source, target
+            c.setdefault("proxy", []).append([d["success_rate"] for d in m["proxy_check"]["domains"].values()])
         if "alignment" in m:
             c["mse"].append(m["alignment"]["alignment_mse"])
         if "alignment_no_adv" in m:
@@ -358,8 +360,9 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
             verdict = "—" if ours_best is None else ("yes" if ours_best >= best - 1e-9 else "no")
             a.append(f"| {s.title} ({maze}) | " + " | ".join(_fmt(h) for h in here) + " | " +
                      " | ".join(_paper(ref, m) for m in paper_methods) + f" | {best:.2f} | {verdict} |")
-    a += outcome_lines([(get_setting(k.strip()), maze) for k in args.settings.split(",")
-                        for maze in args.mazes.split(",")], methods, cells)
+    t2_rows = [(get_setting(k.strip()), maze) for k in args.settings.split(",") for maze in args.mazes.split(",")]
+    a += outcome_lines(t2_rows, methods, cells)
+    a += proxy_lines(t2_rows, methods, cells)
     a += ["", "Source-domain success of the same adapted policies (reference, not in the paper):", "",
           "| Task | " + " | ".join(methods) + " |", "|" + "---|" * (len(methods) + 1)]
     for key in args.settings.split(","):
@@ -427,6 +430,23 @@ def outcome_lines(rows: list[tuple], labels: list[str], cells: dict) -> list[str
             ] + body
 
 
+def proxy_lines(rows: list[tuple], labels: list[str], cells: dict) -> list[str]:
+    """Markdown lines: the aligned model's success on proxy goals, before adaptation, per domain
+    (the runs' ``proxy_check``), mean +- std over the runs that recorded it; none when no run has."""
+    body = []
+    for s, maze in rows:
+        for v in labels:
+            have = cells.get((s.key, maze, v), {}).get("proxy", [])
+            if have:
+                src, tgt = zip(*have)
+                body.append(f"| {s.title} ({maze}) | {v} | {_fmt(list(src))} | {_fmt(list(tgt))} |")
+    if not body:
+        return []
+    return ["", "The aligned model on proxy goals, before adaptation (success; the runs' proxy check): "
+                "a target goal does not cross better than the proxies were learnt:", "",
+            "| Task | variant | source domain | target domain |", "|---|---|---|---|"] + body
+
+
 def ablation_table(args, runs: list[dict], cells: dict, done: dict) -> list[str]:
     """``--table``'s lines: zero-shot success per variant here beside the paper's, then the source
     domain's success and the alignment score of the same runs."""
@@ -442,6 +462,7 @@ def ablation_table(args, runs: list[dict], cells: dict, done: dict) -> list[str]
                  " | ".join(_fmt(cells.get((s.key, maze, v), {}).get("success", [])) for v in labels) + " | " +
                  " | ".join(_paper(ref, v) for v in labels) + " |")
     a += outcome_lines(rows, labels, cells)
+    a += proxy_lines(rows, labels, cells)
     a += ["", "Source-domain success of the same adapted policies (not in the paper):", "",
           "| Task | " + " | ".join(labels) + " |", "|" + "---|" * (len(labels) + 1)]
     for s, maze in rows:

@@ -278,16 +278,21 @@ def test_maze_table_ablation_report_puts_each_variant_beside_the_paper(tmp_path)
             (run["dir"] / "status.json").write_text(json.dumps({"state": "complete"}))
             outcomes = ({"success": 9, "near": 0, "partway": 1, "no_progress": 0, "fell": 0}
                         if run["variant"] == "ours" else None)  # the no-BC run predates the measures
+            proxy = ({"proxy_check": {"domains": {"point": {"success_rate": 1.0},
+                                                  "point-swap": {"success_rate": 0.6 + 0.2 * run["seed"]}}}}
+                     if run["variant"] == "ours" else {})  # nor the proxy check
             (run["dir"] / "metrics.json").write_text(json.dumps({
                 "success_rate": rates[run["variant"], run["seed"]], "source_success_rate": 1.0,
                 "phases": {"align": {"seconds": 30.0}},
-                "evaluation": {"outcomes": outcomes} if outcomes else {}}))
+                "evaluation": {"outcomes": outcomes} if outcomes else {}, **proxy}))
     assert table.main(argv) == 0
     text = (tmp_path / "t.md").read_text()
     assert "Runs complete: 3/8; summed run wall time 1.5 min" in text
     # outcomes pooled over the runs that recorded them; a variant without any gets no row
     assert "| Maze2D-O (medium) | ours | 0.90 | 0.00 | 0.10 | 0.00 | 0.00 | 20 |" in text
     assert "| Maze2D-O (medium) | ours (no BC) |" not in text
+    # the aligned model on proxy goals, per domain, over the runs that checked it
+    assert "| Maze2D-O (medium) | ours | 1.00 ± 0.00 (n=2) | 0.70 ± 0.10 (n=2) |" in text
     assert ("| Maze2D-O (medium) | 0.80 ± 0.10 (n=2) | 0.00 ± 0.00 (n=1) | — | — | 0.97 ± 0.07 | "
             "0.03 ± 0.05 | 0.54 ± 0.40 | 0.03 ± 0.04 |") in text
     assert "| Maze2D-O (medium) | 1.00 ± 0.00 (n=2) | 1.00 ± 0.00 (n=1) | — | — |" in text
