@@ -61,9 +61,11 @@ def test_maze_mr_runs_end_to_end(tmp_path):
                              episodes=1, source_episodes=1, video=0, out=str(tmp_path / "run"),
                              data_dir=str(tmp_path / "data"), device="cpu", align_epochs=1, adapt_epochs=1,
                              max_steps_per_epoch=2, width=32, batch_size=64, score_steps=10,
-                             embedding="pca", threads=1, progress=False)
+                             embedding="pca", proxy_check_episodes=1, proxy_check_goals=1, threads=1,
+                             progress=False)
     metrics = run_maze_transfer(cfg)
     assert metrics["evaluation"]["num_episodes"] == 1 and metrics["evaluation"]["domain"] == "ant"
+    assert set(metrics["proxy_check"]["domains"]) == {"point-noinertia-swap", "ant"}
     assert json.loads((tmp_path / "run" / "status.json").read_text())["state"] == "complete"
     policy = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
     assert policy.meta["domains"] == {"point-noinertia-swap": 0, "ant": 1}
