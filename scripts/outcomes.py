@@ -116,7 +116,9 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             if "maze" in ev:
                 maze_lines.append(maze_row(f"{run} / {label}", ev["domain"], ev["episodes"]))
-                maze_pooled.setdefault(f"{ev['maze']}/{ev['domain']}", []).extend(ev["episodes"])
+                # the aligned model before adaptation (`--aligned`) is another policy: pooled apart
+                key = f"{ev['maze']}/{ev['domain']}" + (" (aligned model)" if ev.get("model") == "aligned" else "")
+                maze_pooled.setdefault(key, []).extend(ev["episodes"])
                 continue
             robot = ev["robot"]
             lines.append(row(f"{run} / {label}", robot, ev["episodes"]))

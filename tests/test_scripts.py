@@ -415,6 +415,16 @@ def test_outcomes_script_tabulates_maze_runs_in_cells(tmp_path):
     # success, near, partway, no_progress, fell; failures' medians at the start, closest, end
     assert f"| {run} / run | point-swap | 4 | 1 | 1 | 1 | 1 | 0 | 5 | 2 | 3 |" in text
     assert "| **all** | medium/point-swap | 4 |" in text
+    # the aligned model on the same episodes (`xrobot maze evaluate --aligned`) is a row and a pool of its own
+    (run / "evaluations").mkdir()
+    (run / "evaluations" / "aligned_point-swap_goal25_seed0.json").write_text(json.dumps({
+        "robot": "point-swap", "domain": "point-swap", "maze": "medium", "task_id": 25, "model": "aligned",
+        "episodes": eps[:1]}))
+    assert _load("outcomes").main([str(run), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert f"| {run} / run | point-swap | 4 |" in text
+    assert f"| {run} / aligned_point-swap_goal25_seed0 | point-swap | 1 |" in text
+    assert "| **all** | medium/point-swap | 4 |" in text and "| **all** | medium/point-swap (aligned model) | 1 |" in text
 
 
 def test_action_frames_recovers_a_known_gain_and_skips_each_demos_last_step(monkeypatch, capsys):
