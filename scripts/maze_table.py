@@ -338,8 +338,8 @@ def tables(args, runs: list[dict], argv: list[str]) -> str:
          f"{args.demos or args.scale + ' (maze.collect: umaze 167, medium 40, ant medium 20)'}; alignment "
          f"{args.align_epochs} epochs x at most {args.max_steps_per_epoch} steps, adaptation {args.adapt_epochs} "
          f"epochs{f' (every epoch at least {args.min_steps_per_epoch} steps)' if args.min_steps_per_epoch else ''}, lr {args.lr or 'of the preset (paper 1e-4, maze-d / maze-mr 2e-4)'}, batch 256, width 256 (Maze2D: the paper preset; Maze-D / MR: preset "
-         f"{args.preset_d or 'maze-d / maze-mr'} (Mish, tanh components) at width {args.d_width}, batch {args.d_batch} "
-         f"instead of 512/512); "
+         f"{args.preset_d or 'maze-d / maze-mr'} ({_preset_traits(args.preset_d or 'maze-d')}) at width "
+         f"{args.d_width}, batch {args.d_batch} instead of the paper's Maze-D 512/512); "
          f"{args.goals} target goal(s) per maze ({', '.join(f'{k} {list(DEFAULT_TARGET_GOALS[k][:args.goals])}' for k in args.mazes.split(','))}), "
          f"seeds {args.seeds}, {args.episodes} zero-shot episodes each, discriminator gradient penalty "
          f"{args.disc_grad_penalty:g}. Paper: ~10k trajectories, 20-40 epochs, "
@@ -428,6 +428,14 @@ def outcome_lines(rows: list[tuple], labels: list[str], cells: dict) -> list[str
                 "closer than the start cell; cells of the maze's shortest paths):", "",
             "| Task | variant | " + " | ".join(OUTCOMES) + " | episodes |", "|" + "---|" * (len(OUTCOMES) + 3)
             ] + body
+
+
+def _preset_traits(name: str) -> str:
+    """What sets an AlignConfig preset apart, in words: activation, tanh components, learning rate."""
+    from xrobot.align import AlignConfig
+
+    c = AlignConfig.preset(name)
+    return f"{ {'relu': 'ReLU', 'mish': 'Mish'}.get(c.activation, c.activation)}, {'tanh components' if c.tanh_components else 'no tanh'}, lr {c.lr:g}"
 
 
 def proxy_lines(rows: list[tuple], labels: list[str], cells: dict) -> list[str]:
