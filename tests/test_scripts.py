@@ -466,3 +466,30 @@ def test_action_frames_recovers_a_known_gain_and_skips_each_demos_last_step(monk
     monkeypatch.setattr(frames, "load_demo_arrays", lambda path, tasks: joint)
     assert frames.main(["joint.hdf5"]) == 2
     assert "controller 'joint'" in capsys.readouterr().err
+
+
+def test_demo_shortcuts_finds_the_key_that_copies_the_action(tmp_path, capsys):
+    """A key that is a linear map of three of the four action dimensions leaves exactly the fourth's
+    share of the action variance; noise keys leave nearly all of it; repeated actions are counted."""
+    from conftest import synthetic_episode, synthetic_header
+    from xrobot.data.hdf5 import DemoWriter
+
+    shortcuts = _load("demo_shortcuts")
+    path = tmp_path / "d.hdf5"
+    rng = np.random.default_rng(0)
+    with DemoWriter(path, synthetic_header()) as w:
+        for i in range(6):
+            ep = synthetic_episode(i % 2, i, length=40, rng=rng)
+            ep.actions = np.repeat(ep.actions[::2], 2, axis=0)  # every action held for two steps
+            ep.obs["robot0_eef_pos"] = 3.0 * ep.actions[:, :3] - 1.0
+            w.add(ep)
+    r = shortcuts.shortcut_stats(path, max_demos=10, repeat_tol=1e-6)
+    assert r["demos"] == 6 and r["steps"] == 240
+    assert 0.15 < r["unexplained"]["robot0_eef_pos"] < 0.35  # the 4th dimension's share, ~1/4
+    assert min(v for k, v in r["unexplained"].items() if k != "robot0_eef_pos") > 0.8
+    assert r["repeat_fraction"] == pytest.approx(20 / 39)  # 20 of each demo's 39 steps repeat
+    assert shortcuts.main([str(path)]) == 0
+    row = capsys.readouterr().out.splitlines()[-1]
+    assert row.startswith(f"| {path} | 6 | 240 | robot0_eef_pos 0.")  # the best-fitting key first
+    assert shortcuts.main([str(tmp_path / "none.hdf5")]) == 2
+    assert "no such demo file" in capsys.readouterr().err
