@@ -11,8 +11,8 @@ start cell: lost from the first step); ``fell`` (the ant flipped over before the
 :func:`evaluate_policy_on` rolls any ``act(obs) -> action`` out (the transfer run, the BC
 reference, a reloaded checkpoint); :func:`evaluate_maze_run` re-evaluates a run from its directory
 alone (``xrobot maze evaluate``); :func:`proxy_check` rolls the aligned model out on a few proxy
-goals in every domain (a transfer run's ``proxy_check`` phase). Episode seeds come from :func:`eval_seed`, apart from the demo
-seeds, so no evaluation start is a training start.
+goals in every domain (a transfer run's ``proxy_check`` phase). Episode seeds come from
+:func:`eval_seed`, apart from the demo seeds, so no evaluation start is a training start.
 """
 
 from __future__ import annotations

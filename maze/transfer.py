@@ -10,16 +10,18 @@ The run directory has the robot case's shape (:class:`xrobot.report.RunDir`)::
     aligned.pt       the model as alignment left it (ours / ours-s), for ``--align-from``
     align_state.pt   while aligning: the training state after the last epoch (removed once aligned.pt
                      is written); rerunning an interrupted run continues from it, or from aligned.pt
-    metrics.json     success rates with their episodes, the aligned model's on proxy goals, losses per epoch, discriminator accuracy,
-                     wall time per phase, throughput, alignment score, latent-space picture info
+    metrics.json     success rates with their episodes, the aligned model's on proxy goals, losses
+                     per epoch, discriminator accuracy, wall time per phase, throughput,
+                     alignment score, latent-space picture info
     videos/          one mp4 per recorded evaluation episode (target domain)
     latent.svg       latent states of both domains in 2-D (t-SNE), lines join corresponding pairs
     report.html      xrobot.report's page, plus the latent picture and the alignment score
 
 Phases: data (collect what is missing, load) -> align (proxy goals, both domains) -> proxy check
-(the aligned model on a few proxy goals in both domains) -> adapt (source domain, target goal) -> checkpoint -> evaluate (target domain zero-shot; also the source
-domain, for reference) -> alignment score (Table 1; settings with a known correspondence) ->
-latent picture (optionally beside a lam = 0 twin, Fig. 4 / 7).
+(the aligned model on a few proxy goals in both domains) -> adapt (source domain, target goal) ->
+checkpoint -> evaluate (target domain zero-shot; also the source domain, for reference) ->
+alignment score (Table 1; settings with a known correspondence) -> latent picture (optionally
+beside a lam = 0 twin, Fig. 4 / 7).
 
 The alignment score, action transfer and latent picture are :mod:`maze.diagnostics`; the
 rollouts are :mod:`maze.evaluate`.
