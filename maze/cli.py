@@ -174,7 +174,8 @@ def _cmd_transfer(args) -> int:
              "adapt_epochs": args.adapt_epochs, "max_steps_per_epoch": args.max_steps_per_epoch,
              "min_steps_per_epoch": args.min_steps_per_epoch, "episodes": args.episodes,
              "source_episodes": args.source_episodes, "proxy_check_episodes": args.proxy_check_episodes,
-             "proxy_check_goals": args.proxy_check_goals, "lr": args.lr, "batch_size": args.batch_size, "width": args.width,
+             "proxy_check_goals": args.proxy_check_goals, "lr": args.lr, "batch_size": args.batch_size,
+             "width": args.width,
              "video": 0 if args.no_video else args.video}
     base.update({k: v for k, v in given.items() if v is not None})
     cfg = MazeTransferConfig(setting=args.setting, maze=args.maze, method=args.method,

@@ -435,7 +435,8 @@ def _preset_traits(name: str) -> str:
     from xrobot.align import AlignConfig
 
     c = AlignConfig.preset(name)
-    return f"{ {'relu': 'ReLU', 'mish': 'Mish'}.get(c.activation, c.activation)}, {'tanh components' if c.tanh_components else 'no tanh'}, lr {c.lr:g}"
+    activation = {"relu": "ReLU", "mish": "Mish"}.get(c.activation, c.activation)
+    return f"{activation}, {'tanh components' if c.tanh_components else 'no tanh'}, lr {c.lr:g}"
 
 
 def proxy_lines(rows: list[tuple], labels: list[str], cells: dict) -> list[str]:
