@@ -85,7 +85,7 @@ CASES = [
     (["collect", "--robot", "UR5e", "--episodes", "-3", "--out", "{root}/new.hdf5"], "-3"),
     # unknown names
     (["collect", "--robot", "Robby", "--out", "{root}/new.hdf5"], "unknown robot 'Robby'"),
-    (["transfer", "--method", "magic", "--out", "{root}/new"], "unknown method 'magic'; valid choices: ours, ours-s, gama"),
+    (["transfer", "--method", "magic", "--out", "{root}/new"], "unknown method 'magic'; valid choices: ours, ours-s, gama, shared-features"),
     (["transfer", "--controller", "torque", "--out", "{root}/new"], "'torque'"),
     (["transfer", "--align-loss", "kl", "--out", "{root}/new"], "unknown align_loss 'kl'"),
     (["transfer", "--preset", "huge", "--out", "{root}/new"], "unknown preset 'huge'"),

@@ -243,7 +243,7 @@ def test_proxy_check_command_repeats_the_runs_own_check(tiny_run, tmp_path, caps
 def test_bad_input_names_value_and_choices(capsys, tmp_path, monkeypatch):
     from maze.experts import default_walker
 
-    with pytest.raises(XRobotError, match=r"unknown method 'dail'; valid choices: ours, ours-s, gama"):
+    with pytest.raises(XRobotError, match=r"unknown method 'dail'; valid choices: ours, ours-s, gama, shared-features"):
         MazeTransferConfig(method="dail").validate()
     with pytest.raises(XRobotError, match=r"unknown setting 'Q'"):
         MazeTransferConfig(setting="Q").validate()

@@ -219,7 +219,7 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
 
 @pytest.mark.parametrize("kwargs,match", [
     ({"src": "UR5e", "tgt": "UR5e"}, "both 'UR5e'"),
-    ({"method": "magic"}, "unknown method 'magic'; valid choices: ours, ours-s, gama"),
+    ({"method": "magic"}, "unknown method 'magic'; valid choices: ours, ours-s, gama, shared-features"),
     ({"target_task": 9}, "task id 9 out of range"),
     ({"tgt": "R2D2"}, "unknown robot 'R2D2'"),
     ({"lam": -1.0}, "--lam must be >= 0"),
@@ -235,6 +235,9 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
     ({"disc_grad_penalty": 1.0, "method": "gama"}, "--disc-grad-penalty .* not an option of method 'gama'"),
     ({"action_anchor_weight": 1.0, "controller": "joint"}, "needs one command for both robots: --controller osc .* "
                                                            "got --controller joint"),
+    ({"method": "shared-features", "controller": "joint"}, "--method shared-features runs one command on both "
+                                                           "robots: --controller osc, got --controller joint"),
+    ({"method": "shared-features", "lam": 0.0}, r"--lam \(lam=0.0\) is not an option of method 'shared-features'"),
 ])
 def test_bad_input(kwargs, match, tmp_path):
     with pytest.raises(XRobotError, match=match):
@@ -292,3 +295,25 @@ def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
 
         with pytest.raises(XRobotError, match="GAMA run: it has no shared latent space.*valid methods: ours, ours-s"):
             diagnose_run(run.path)
+
+
+def test_shared_feature_baseline_runs_end_to_end(tiny_run, tmp_path):
+    """The calibration baseline: BC on the grip site and the opening, trained on the Sawyer's
+    target-task demos for the method's two phases' epochs, evaluated on both robots from its
+    self-contained checkpoint."""
+    from xrobot.methods import checkpoint_kind, policy_from_run
+
+    cfg, _ = tiny_run
+    run_cfg = TransferConfig(data_dir=cfg.data_dir, out=str(tmp_path / "r"), method="shared-features",
+                             **{**TINY, "video": 0, "episodes": 1, "source_episodes": 1})
+    metrics = run_transfer(run_cfg)
+    run = RunDir(run_cfg.out)
+    assert run.read_status()["state"] == "complete" and run.report.exists()
+    assert checkpoint_kind(run.checkpoint) == "xrobot.baselines.shared_features"
+    assert len(metrics["phases"]["bc"]["history"]["bc_loss"]) == TINY["align_epochs"] + TINY["adapt_epochs"]
+    assert "align" not in metrics["phases"]
+    assert metrics["evaluation"]["num_episodes"] == 1 and metrics["source_evaluation"]["robot"] == "Sawyer"
+    policy = policy_from_run(run.path)
+    assert policy.meta["domains"] == {"Sawyer": 0, "UR5e": 1}
+    again = evaluate_run(run.path, episodes=1, video=0, progress=False, write=False)
+    assert [e["success"] for e in again.to_dict()["episodes"]] == [e["success"] for e in metrics["evaluation"]["episodes"]]

@@ -100,3 +100,4 @@ def _load_builtin() -> None:
         # each registers itself; in this order: the paper's method, then its baselines
         import xrobot.methods.latent  # noqa: F401
         import xrobot.methods.gama  # noqa: F401
+        import xrobot.methods.shared_features  # noqa: F401

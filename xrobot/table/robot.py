@@ -11,6 +11,8 @@ __all__ = ["RobotFamily", "PROTOCOLS"]
 
 #: The Table 7 target tasks: two opposite corners and the centre of the 3 x 3 grid.
 TARGET_TASKS = (0, 4, 8)
+#: The calibration row every robot table with ``calibration`` carries.
+SHARED_FEATURE_LABEL = "shared-feature BC (no alignment)"
 
 PROTOCOLS = {p.name: p for p in (
     Protocol("paper", "the paper's: 600 demos per task and robot, 20 + 20 epochs (the preset's), 50 zero-shot and "
@@ -56,6 +58,11 @@ class RobotFamily(Family):
         from xrobot.transfer import run_transfer
 
         return run_transfer(cfg)
+
+    def calibration_variants(self) -> tuple[Variant, ...]:
+        """The shared-feature baseline: BC on the grip site's position and the gripper's opening,
+        run unchanged on the target robot (:mod:`xrobot.baselines.shared_features`)."""
+        return (Variant(SHARED_FEATURE_LABEL, {"method": "shared-features"}),)
 
     def prepare_data(self, configs: list, jobs: int) -> None:
         """Each robot's demos, once, with ``jobs`` collection workers: the most demos and the union
