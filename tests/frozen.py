@@ -23,6 +23,10 @@ GOLDEN = Path(__file__).with_name("golden") / "frozen_runs.json"
 #: metrics keys that depend on the clock or the machine's load, not on what was computed
 _VOLATILE = {"seconds", "samples_per_s", "wall_s", "time", "throughput", "reused_seconds", "video", "steps_per_s",
              "episodes_per_s", "files"}
+#: measurements beside training that read the model and change nothing (the encoder's gradient
+#: norms of xrobot.align.train.encoder_gradients): left out, so the digests recorded before they
+#: existed still say whether training itself computes the same bits
+_PROBES = {"encoder_grad_bc", "encoder_grad_align", "latent_norm"}
 
 
 def fingerprint() -> str:
@@ -64,7 +68,8 @@ def run_digest(run_dir: str | os.PathLike) -> str:
     computed = {k: metrics.get(k) for k in ("success_rate", "source_success_rate", "evaluation",
                                             "source_evaluation", "proxy_check", "alignment",
                                             "alignment_no_adv", "action_transfer")}
-    computed["histories"] = {name: phase.get("history") for name, phase in metrics.get("phases", {}).items()
+    strip = lambda h: {k: v for k, v in h.items() if k not in _PROBES} if isinstance(h, dict) else h
+    computed["histories"] = {name: strip(phase["history"]) for name, phase in metrics.get("phases", {}).items()
                              if isinstance(phase, dict) and "history" in phase}
     h.update(json.dumps(_numbers(computed), sort_keys=True).encode())
     return h.hexdigest()

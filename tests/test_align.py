@@ -372,15 +372,71 @@ def test_adversarial_loss_forms():
     assert torch.allclose(adversarial_loss(confident, d, "minimax"), expected)
     # the discriminator's loss is ordinary cross-entropy
     assert torch.allclose(discriminator_loss(uniform, d), torch.tensor(np.log(2.0), dtype=torch.float32))
-    with pytest.raises(XRobotError, match="adv_form"):
+    # App. A's literal form: the probability of the true domain, no log
+    assert torch.allclose(adversarial_loss(confident, d, "probability"),
+                          torch.softmax(confident, -1)[torch.arange(3), d].mean())
+    with pytest.raises(XRobotError, match="adv_form 'wasserstein'; valid choices: confusion, minimax, probability"):
         adversarial_loss(uniform, d, "wasserstein")
+
+
+@pytest.mark.parametrize("form,gradient", [
+    # d L / d margin for two domains, L on the true domain's logit margin m = l_d - l_other
+    ("minimax", lambda m: torch.sigmoid(-m)),
+    ("probability", lambda m: torch.sigmoid(m) * torch.sigmoid(-m)),
+    ("confusion", lambda m: torch.tanh(m / 2) / 2),
+])
+def test_adversarial_forms_pull_on_the_margin_as_analysed(form, gradient):
+    """The encoder's gradient per unit of the discriminator's margin: sigma(-m) for minimax
+    (vanishes as q wins), sigma(m) sigma(-m) <= 1/4 for the probability (vanishes both ways),
+    tanh(m/2)/2 for confusion (does not vanish as q wins)."""
+    m = torch.linspace(-6, 6, 13, requires_grad=True)
+    logits = torch.stack([m / 2, -m / 2], 1)  # true domain 0, margin m
+    adversarial_loss(logits, torch.zeros(13, dtype=torch.long), form).backward()
+    assert torch.allclose(m.grad * 13, gradient(m.detach()), atol=1e-6)
+
+
+def test_bc_loss_sums_or_averages_over_action_dimensions():
+    from xrobot.align.losses import bc_loss
+
+    pred, target = torch.randn(8, 4), torch.randn(8, 4)
+    mean = bc_loss(pred, target)
+    assert torch.allclose(mean, ((pred - target) ** 2).mean())
+    assert torch.allclose(bc_loss(pred, target, "sum"), 4 * mean)
+    with pytest.raises(XRobotError, match="bc_reduction 'max'; valid choices: mean, sum"):
+        bc_loss(pred, target, "max")
+
+
+def test_encoder_gradients_are_measured_without_changing_training():
+    """The per-epoch probe of what pulls on the encoder: BC's and lam * L_adv's gradient norms
+    (0 for lam = 0) and the latent norm; training with it is bit-identical to the same run's
+    weights whatever lam the probe reports, and the probe reads only."""
+    from xrobot.align.train import encoder_gradients
+
+    model, hist = trained_tiny(tiny_cfg(lam=0.0))
+    assert len(hist["encoder_grad_bc"]) == 2 and all(g > 0 for g in hist["encoder_grad_bc"])
+    assert hist["encoder_grad_align"] == [0.0, 0.0] and all(n > 0 for n in hist["latent_norm"])
+    _, adv = trained_tiny(tiny_cfg(lam=0.5))
+    assert all(g > 0 for g in adv["encoder_grad_align"])
+    domains = tiny_problem()
+    before, rng = weights(model), torch.get_rng_state()
+    grads = [None if p.grad is None else p.grad.clone() for p in model.parameters()]
+    states = [torch.from_numpy(d.states[:8]) for d in domains]
+    actions = [torch.from_numpy(d.actions[:8]) for d in domains]
+    tasks = torch.cat([torch.from_numpy(d.tasks[:8]) for d in domains])
+    ids = torch.cat([torch.full((8,), d.domain) for d in domains])
+    tensors = [type("T", (), {"domain": d.domain}) for d in domains]
+    probe = encoder_gradients(model, states, tensors, tasks, actions, ids, tiny_cfg(lam=0.5))
+    assert set(probe) == {"encoder_grad_bc", "encoder_grad_align", "latent_norm"}
+    assert all(torch.equal(before[k], v) for k, v in weights(model).items())
+    assert all((g is None and p.grad is None) or torch.equal(g, p.grad) for g, p in zip(grads, model.parameters()))
+    assert torch.equal(rng, torch.get_rng_state())
 
 
 # -- config, data, device ------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("field,value,needle", [
     ("method", "gama", "ours-s"), ("activation", "gelu", "mish"), ("device", "tpu", "cuda"),
-    ("align_loss", "wasserstein", "mmd"), ("adv_form", "wgan", "confusion"),
+    ("align_loss", "wasserstein", "mmd"), ("adv_form", "wgan", "probability"), ("bc_reduction", "max", "sum"),
     ("hidden", 0, "hidden"), ("lam", -1.0, "lam"), ("lr", 0.0, "lr"),
     ("max_steps_per_epoch", 0, "max_steps_per_epoch"), ("align_epochs", -1, "align_epochs"),
     ("anchor_weight", -1.0, "anchor_weight"), ("action_anchor_weight", -0.5, "action_anchor_weight"),

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from xrobot.align.losses import ADV_FORMS, BC_REDUCTIONS
 from xrobot.align.sampling import check_epoch_bounds
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.options import config_differences  # re-exported: configs are compared where they are saved
@@ -16,7 +17,6 @@ __all__ = ["AlignConfig", "config_differences", "ARCHITECTURE_FIELDS", "METHODS"
 METHODS = ("ours", "ours-s")
 ACTIVATIONS = ("relu", "mish")
 ALIGN_LOSSES = ("adversarial", "mmd")
-ADV_FORMS = ("confusion", "minimax")
 DEVICES = ("auto", "cpu", "cuda")
 PRESETS = ("paper", "maze-d", "maze-mr")
 #: Fields that shape the networks: a model and the config it is trained and saved with must agree.
@@ -98,7 +98,13 @@ class AlignConfig:
     adv_form: str = "confusion"
     """How the encoder fools the discriminator. ``"confusion"``: cross-entropy of q(.|z) to the
     uniform distribution, minimal exactly when H(D|z) is maximal (eq. 1); ``"minimax"``: eq. (2)
-    literally, minimise E[log q(d|z)]. See :mod:`xrobot.align.losses` for why confusion is default."""
+    literally, minimise E[log q(d|z)]; ``"probability"``: App. A's last line literally, minimise
+    E[q(d|z)]. See :mod:`xrobot.align.losses` for why confusion is the default."""
+
+    bc_reduction: str = "mean"
+    """How L_BC reduces an action's squared error over its dimensions: ``"mean"`` or ``"sum"``
+    (eq. (2)'s square of the action vector read as its squared norm; lambda then weighs the
+    adversarial term against A times the mean)."""
 
     disc_grad_penalty: float = 0.0
     """Weight gamma of a zero-centred gradient penalty on the discriminator, gamma/2 *
@@ -166,6 +172,7 @@ class AlignConfig:
                                      ("activation", self.activation, ACTIVATIONS),
                                      ("align_loss", self.align_loss, ALIGN_LOSSES),
                                      ("adv_form", self.adv_form, ADV_FORMS),
+                                     ("bc_reduction", self.bc_reduction, BC_REDUCTIONS),
                                      ("device", self.device, DEVICES)):
             if value not in choices:
                 raise bad_choice(name, value, choices)

@@ -26,9 +26,11 @@ al. (2015) -- the cross-entropy from q(. | z) to the uniform distribution over d
   minimax form above and unlike ``-H(q)`` directly (whose gradient ``-q_i (log q_i + H)`` is ~0
   at one-hot q).
 
-``adv_form="minimax"`` keeps eq. (2) verbatim for ablations. In both forms the discriminator is
-trained the same way, by cross-entropy on the true domain (the "max_q" of eq. (2), which App. A
-reads as minimising KL(p || q)).
+``adv_form="minimax"`` keeps eq. (2) verbatim, and ``adv_form="probability"`` App. A's last line
+literally, ``E[q(d | z)]`` (the probability, no log: bounded, but its gradient per unit of logit
+margin m, ``sigma(m) sigma(-m) <= 1/4``, vanishes both when q wins and when it loses). In every
+form the discriminator is trained the same way, by cross-entropy on the true domain (the "max_q" of
+eq. (2), which App. A reads as minimising KL(p || q)).
 
 The MMD alternative (``align_loss="mmd"``)
 --------------------------------------------
@@ -74,21 +76,32 @@ import torch.nn.functional as F
 
 from xrobot.errors import bad_choice
 
-__all__ = ["bc_loss", "adversarial_loss", "discriminator_loss", "input_gradient_penalty", "discriminator_accuracy",
+__all__ = ["ADV_FORMS", "BC_REDUCTIONS", "bc_loss", "adversarial_loss", "discriminator_loss", "input_gradient_penalty", "discriminator_accuracy",
            "latent_mmd", "mmd2", "MMD_BANDWIDTHS"]
+
+#: The encoder's adversarial terms (``AlignConfig.adv_form``).
+ADV_FORMS = ("confusion", "minimax", "probability")
 
 #: Gaussian bandwidths of the MMD kernel, as multiples of the mean pairwise squared distance:
 #: seven octaves, widest first (the kernel is computed from the widest by repeated squaring).
 MMD_BANDWIDTHS = tuple(4.0 / 2**i for i in range(7))
 
 
-def bc_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """L_BC of eq. (2): mean squared error between decoded and demonstrated actions.
+#: How L_BC reduces an action's squared error over its dimensions (``AlignConfig.bc_reduction``).
+BC_REDUCTIONS = ("mean", "sum")
 
-    Averaged over action dimensions as well as samples, so domains with different action sizes
-    contribute on the same scale when the per-domain losses are averaged.
+
+def bc_loss(pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
+    """L_BC of eq. (2): the squared error between decoded and demonstrated actions, averaged over
+    samples and, over action dimensions, averaged (``"mean"``: domains with different action sizes
+    contribute on one scale) or summed (``"sum"``: eq. (2)'s ``(.)^2`` of an action vector read as
+    its squared norm, ``A`` times the mean).
     """
-    return F.mse_loss(pred, target)
+    if reduction == "mean":
+        return F.mse_loss(pred, target)
+    if reduction == "sum":
+        return (pred - target).square().sum(-1).mean()
+    raise bad_choice("bc_reduction", reduction, BC_REDUCTIONS)
 
 
 def adversarial_loss(logits: torch.Tensor, domains: torch.Tensor,
@@ -98,15 +111,18 @@ def adversarial_loss(logits: torch.Tensor, domains: torch.Tensor,
     Args:
         logits: discriminator logits ``[N, D]`` on latents that still carry the encoder's graph.
         domains: true domain ids ``[N]`` (used by the minimax form only).
-        form: ``"confusion"`` (default; KL(uniform || q), 0 at perfect confusion) or
-            ``"minimax"`` (eq. (2) verbatim, E[log q(d | z)]; <= 0, unbounded below).
+        form: ``"confusion"`` (default; KL(uniform || q), 0 at perfect confusion),
+            ``"minimax"`` (eq. (2) verbatim, E[log q(d | z)]; <= 0, unbounded below) or
+            ``"probability"`` (App. A's last line, E[q(d | z)]; in [0, 1]).
     """
     log_q = F.log_softmax(logits, dim=-1)
     if form == "confusion":
         return -log_q.mean(dim=-1).mean() - math.log(logits.shape[-1])
     if form == "minimax":
         return log_q.gather(1, domains.long().unsqueeze(1)).mean()
-    raise bad_choice("adv_form", form, ("confusion", "minimax"))
+    if form == "probability":
+        return log_q.gather(1, domains.long().unsqueeze(1)).exp().mean()
+    raise bad_choice("adv_form", form, ADV_FORMS)
 
 
 def discriminator_loss(logits: torch.Tensor, domains: torch.Tensor) -> torch.Tensor:

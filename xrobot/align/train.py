@@ -148,6 +148,36 @@ def _finish_epoch(history: History, row: dict, progress: Progress | None) -> Non
         progress(row)
 
 
+def encoder_gradients(model: LatentPolicyModel, states: list[torch.Tensor], tensors: list, tasks: torch.Tensor,
+                      actions: list[torch.Tensor], dom_ids: torch.Tensor, cfg: AlignConfig) -> dict[str, float]:
+    """What pulls on the encoder, measured on one batch (the epoch's last) after the epoch's
+    updates, without touching any weight, gradient or random stream: the norm of the encoder's
+    gradient from L_BC and from ``lam * L_align`` (the adversarial term in ``cfg.adv_form``, or
+    MMD^2), each alone, and the latent states' mean norm. Returns ``encoder_grad_bc,
+    encoder_grad_align, latent_norm``."""
+    params = [p for p in model.encoder.parameters() if p.requires_grad]
+    with torch.enable_grad():
+        z = torch.cat([model.encode(s, t.domain) for s, t in zip(states, tensors)])
+        per_domain = len(states[0])
+        az = model.policy(z, tasks).split(per_domain)
+        bc = torch.stack([bc_loss(model.decode(a, t.domain, s), act, cfg.bc_reduction)
+                          for a, s, t, act in zip(az, states, tensors, actions)]).mean()
+        if cfg.align_loss == "adversarial":
+            with frozen(model.discriminator):
+                term = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
+        else:
+            term = latent_mmd(z, dom_ids, tasks if cfg.task_conditioned_disc else None, model.num_domains,
+                              model.num_tasks)
+        norms = []
+        for loss in (bc, cfg.lam * term):
+            grads = torch.autograd.grad(loss, params, retain_graph=True, allow_unused=True)
+            norms.append(torch.sqrt(sum((g.square().sum() for g in grads if g is not None),
+                                        torch.zeros((), device=z.device))))
+        latent = z.detach().norm(dim=-1).mean()
+    return dict(zip(("encoder_grad_bc", "encoder_grad_align", "latent_norm"),
+                    torch.stack([*norms, latent]).tolist()))
+
+
 def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig | None = None,
           progress: Progress | None = None, state_file: str | os.PathLike | None = None) -> History:
     """Alignment phase (paper Sec. 4.1): learn the shared latent space from proxy-task data.
@@ -174,7 +204,8 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     > 0``, ``action_anchor_weight * mean_d ||a_z_d[:, :A] - a_d||^2`` (every domain's actions of
     one size A; ``AlignConfig.action_anchor_weight``), reported as ``action_anchor_loss``.
 
-    Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy, mmd_loss`` and
+    Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy, mmd_loss``, what pulls on
+    the encoder (``encoder_grad_bc, encoder_grad_align, latent_norm``: :func:`encoder_gradients`) and
     ``bc_loss_domain<d>`` for each domain (``bc_loss`` is their mean), all means over the
     epoch's steps; accuracy is on each step's batch before the discriminator's update; the term
     not trained on is measured all the same, so runs of either kind report both), ``steps,
@@ -261,7 +292,7 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
 
             # 3. encoder + policy + decoder: imitate, and fool the discriminator.
             az = model.policy(z, tasks).split(per_domain)
-            bc_per_domain = torch.stack([bc_loss(model.decode(a, t.domain, s), act)
+            bc_per_domain = torch.stack([bc_loss(model.decode(a, t.domain, s), act, cfg.bc_reduction)
                                          for a, s, t, act in zip(az, states, tensors, actions)])
             bc = bc_per_domain.mean()
             with frozen(model.discriminator), torch.set_grad_enabled(train_adv):
@@ -290,9 +321,10 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
         means = (sums / steps).tolist()
         per_domain_bc = {f"bc_loss_domain{t.domain}": v for t, v in zip(tensors, means[len(metric_names):])}
         wall = time.perf_counter() - start
+        probe = encoder_gradients(model, states, tensors, tasks, actions, dom_ids, cfg)
         samples = steps * per_domain * len(tensors)
         row = {"phase": "align", "epoch": epoch, "epochs": cfg.align_epochs,
-               **dict(zip(metric_names, means)), **per_domain_bc, "steps": steps, "samples": samples,
+               **dict(zip(metric_names, means)), **per_domain_bc, **probe, "steps": steps, "samples": samples,
                "wall_s": wall, "samples_per_s": samples / wall}
         _check_finite(row)
         _finish_epoch(history, row, None)
@@ -347,7 +379,7 @@ def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None 
             total = torch.zeros(2, device=device)  # BC loss, action-anchor loss
             for (i,) in epoch_batches([stream], steps, device):
                 az = model.policy(z_all[i], t.tasks[i])
-                bc = bc_loss(model.decode(az, t.domain, t.states[i]), t.actions[i])
+                bc = bc_loss(model.decode(az, t.domain, t.states[i]), t.actions[i], cfg.bc_reduction)
                 loss = bc
                 if action_anchored:
                     action_anchor = _action_anchor_loss(az, t.actions[i])

@@ -29,12 +29,14 @@ class LatentMethod(Method):
 
         options = dict(method=cfg.method, lam=cfg.lam, seed=cfg.seed, device=cfg.device,
                        task_conditioned_disc=cfg.task_conditioned_disc, use_bc=cfg.use_bc,
-                       align_loss=cfg.align_loss, adv_form=cfg.adv_form,
+                       align_loss=cfg.align_loss, adv_form=cfg.adv_form, bc_reduction=cfg.bc_reduction,
                        disc_grad_penalty=cfg.disc_grad_penalty,
                        anchor_weight=getattr(cfg, "anchor_weight", 0.0),
                        action_anchor_weight=getattr(cfg, "action_anchor_weight", 0.0),
                        max_steps_per_epoch=cfg.max_steps_per_epoch,
                        min_steps_per_epoch=cfg.min_steps_per_epoch)
+        if cfg.tanh_latents:  # the preset's choice otherwise (Maze-D/MR's are bounded already)
+            options["tanh_components"] = True
         options.update(budget_overrides(cfg))
         options.update(overrides)
         return AlignConfig.preset(cfg.preset or domain.default_preset, **options).validate()

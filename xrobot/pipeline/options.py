@@ -31,8 +31,15 @@ class TrainingOptions:
     """``adversarial`` (the paper's discriminator) or ``mmd`` (squared MMD between the domains'
     latent states, per task; no discriminator gradient)."""
     adv_form: str = "confusion"
-    """The encoder's adversarial term: ``confusion`` (KL(uniform || q)) or ``minimax`` (eq. 2
-    verbatim); see :mod:`xrobot.align.losses`."""
+    """The encoder's adversarial term: ``confusion`` (KL(uniform || q)), ``minimax`` (eq. 2
+    verbatim, E[log q(d|z)]) or ``probability`` (App. A's last line verbatim, E[q(d|z)]); see
+    :mod:`xrobot.align.losses`."""
+    bc_reduction: str = "mean"
+    """L_BC over an action's dimensions: ``mean`` or ``sum`` (eq. 2's square of the action vector
+    read as its squared norm, which weighs lambda against A times the mean)."""
+    tanh_latents: bool = False
+    """End the encoder and the common policy in tanh, so latent states and actions are bounded
+    (the paper's Maze-D/MR architecture; those presets have it already)."""
     disc_grad_penalty: float = option(0.0, metavar="GAMMA")
     """Weight of an R1 gradient penalty on the discriminator (0: the paper's objective)."""
     use_bc: bool = option(True, flag="--no-bc")

@@ -24,7 +24,7 @@ from xrobot.errors import bad_choice
 __all__ = ["Recipe", "apply_recipe", "OBJECTIVE_OPTIONS"]
 
 #: A recipe's values that belong to its method's objective: dropped when another method is chosen.
-OBJECTIVE_OPTIONS = ("method", "lam", "align_loss", "adv_form", "disc_grad_penalty", "use_bc",
+OBJECTIVE_OPTIONS = ("method", "lam", "align_loss", "adv_form", "bc_reduction", "disc_grad_penalty", "use_bc",
                      "task_conditioned_disc", "anchor_weight", "action_anchor_weight")
 
 

@@ -93,6 +93,7 @@ _T7 = (Variant("ours", {"method": "ours"}), Variant("ours-s lam=0", {"method": "
 _PAPER_T7 = {("", "ours"): (0.00, 0.00), ("", "ours-s lam=0"): (0.61, 0.33), ("", "ours-s lam=0.5"): (0.86, 0.22),
              ("", "gama"): (0.18, None)}
 _OURS_S = Variant("ours-s", {"method": "ours-s"})
+_MINIMAX = {"method": "ours-s", "lam": 0.5, "adv_form": "minimax"}
 
 for _table in (
     Table("table7", "robot", "Table 7: Sawyer -> UR5e zero-shot success", _T7 + (Variant("default recipe", recipe="default"),),
@@ -120,6 +121,15 @@ for _table in (
                                        "action_anchor_weight": 1.0}),
            Variant("ours, both anchors, lam=0", {"method": "ours", "lam": 0.0, "anchor_weight": 1.0,
                                                  "action_anchor_weight": 1.0}))),
+    Table("paper-readings", "robot", "The paper's objective, read four ways: ours-s lambda 0.5, no addition of this "
+          "package's, one reading changed at a time from eq. (2)'s minimax form",
+          (Variant("confusion (package default)", {"method": "ours-s", "adv_form": "confusion"}),
+           Variant("minimax (eq. 2)", _MINIMAX),
+           Variant("probability (App. A)", {"method": "ours-s", "adv_form": "probability"}),
+           Variant("minimax + tanh latents", {**_MINIMAX, "tanh_latents": True}),
+           Variant("minimax + BC summed over actions", {**_MINIMAX, "bc_reduction": "sum"}),
+           Variant("minimax + R1 penalty (not in the paper)", {**_MINIMAX, "disc_grad_penalty": 1.0}),
+           Variant("ours-s lam=0 (no adversarial term)", {"method": "ours-s", "lam": 0.0}))),
     Table("recipes", "robot", "The recipes: the package's default against the paper's method",
           (Variant("default recipe", recipe="default"), Variant("paper recipe", recipe="paper")), calibration=True),
 ):
