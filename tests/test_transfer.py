@@ -317,3 +317,27 @@ def test_shared_feature_baseline_runs_end_to_end(tiny_run, tmp_path):
     assert policy.meta["domains"] == {"Sawyer": 0, "UR5e": 1}
     again = evaluate_run(run.path, episodes=1, video=0, progress=False, write=False)
     assert [e["success"] for e in again.to_dict()["episodes"]] == [e["success"] for e in metrics["evaluation"]["episodes"]]
+
+
+def test_joint_control_transfers_end_to_end_across_action_sizes(tmp_path):
+    """Under joint-position control the robots share no command (Sawyer 8-D, UR5e 7-D actions):
+    collect, align with the state anchor, adapt, evaluate with video, and a checkpoint that acts
+    as the in-memory policy did, on both robots."""
+    import numpy as np
+
+    from xrobot.methods import policy_from_run
+
+    cfg = TransferConfig(controller="joint", method="ours-s", anchor_weight=1.0, seed=2, data_dir=str(tmp_path / "data"),
+                         out=str(tmp_path / "run"), **{**TINY, "source_episodes": 1})
+    metrics = run_transfer(cfg)
+    run = RunDir(cfg.out)
+    assert run.read_status()["state"] == "complete" and list(run.videos.glob("*.mp4"))
+    policy = policy_from_run(run.path)
+    assert policy.action_dims == [8, 7] and policy.meta["controller"] == "joint"
+    assert metrics["evaluation"]["num_episodes"] == TINY["episodes"] and metrics["source_evaluation"]["robot"] == "Sawyer"
+    assert len(metrics["phases"]["align"]["history"]["anchor_loss"]) == TINY["align_epochs"]
+    again = evaluate_run(run.path, episodes=TINY["episodes"], video=0, progress=False, write=False)
+    assert [e["success"] for e in again.to_dict()["episodes"]] == [e["success"] for e in metrics["evaluation"]["episodes"]]
+    for domain, dim in ((0, 32), (1, 37)):
+        action = policy.act(np.zeros(dim, np.float32), domain=domain, task=4)
+        assert action.shape == (policy.action_dims[domain],) and np.all(np.abs(action) <= 1)
