@@ -30,10 +30,26 @@ PROTOCOLS = {p.name: p for p in (
 )}
 
 
+def _last_align(key: str):
+    """The last alignment epoch's ``key`` of a cell's metrics (None for a method without one)."""
+    def read(metrics: dict) -> float | None:
+        values = (metrics.get("phases", {}).get("align", {}).get("history") or {}).get(key)
+        return values[-1] if values else None
+    return read
+
+
+def _gradient_ratio(metrics: dict) -> float | None:
+    """The encoder's gradient from lambda * L_align over its gradient from BC, last alignment epoch."""
+    bc, term = _last_align("encoder_grad_bc")(metrics), _last_align("encoder_grad_align")(metrics)
+    return term / bc if bc else None
+
+
 class RobotFamily(Family):
     name = "robot"
     protocols = PROTOCOLS
     module = __name__
+    columns = (("discriminator accuracy", _last_align("disc_accuracy")),
+               ("encoder gradient, lambda L_align / BC", _gradient_ratio))
 
     def targets(self, row: Mapping[str, Any], count: int) -> list[int]:
         order = (4, 0, 8) if count == 1 else TARGET_TASKS  # one target: the centre
