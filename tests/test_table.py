@@ -81,6 +81,9 @@ def test_bad_table_input_is_refused_before_any_cell(tmp_path):
     run = plan_table(TWO_CELLS, "quick", out=tmp_path / "t", device="cpu", data_dir=str(tmp_path / "d"))
     with pytest.raises(XRobotError, match="unknown backend 'slurm'; valid choices: local, ray"):
         run_table(run, "slurm")
+    labels = ", ".join(dict.fromkeys(c.variant.label for c in run.cells))
+    with pytest.raises(XRobotError, match=f"unknown variant 'oracle'; valid choices: {labels}$"):
+        run_table(run, variants=["oracle"])
     assert not (tmp_path / "t").exists() and not (tmp_path / "d").exists()
 
 

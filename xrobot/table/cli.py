@@ -43,6 +43,9 @@ def add_table_command(subparsers) -> None:
     p.add_argument("--backend", default="local", help="local (processes on this machine) or ray")
     p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray for this table)")
     p.add_argument("--jobs", type=int, default=1, help="cells at a time (default 1)")
+    p.add_argument("--variants", default=None, metavar="LABELS",
+                   help="run only these columns' cells, comma-separated labels as the table prints them "
+                        "(the table still reports every finished cell)")
     p.add_argument("--report-only", action="store_true", help="run nothing: tabulate the finished cells")
     p.set_defaults(func=_cmd_table)
 
@@ -74,7 +77,8 @@ def _cmd_table(args) -> int:
     run = plan_table(table, args.protocol, _ints("--seeds", args.seeds), _ints("--targets", args.targets),
                      args.out, args.device, args.data_dir, rows)
     try:
-        run_table(run, args.backend, args.jobs, args.address, args.report_only)
+        run_table(run, args.backend, args.jobs, args.address, args.report_only,
+                  None if args.variants is None else [v.strip() for v in args.variants.split(",")])
     except KeyboardInterrupt:
         write_table(run, sys.argv[2:] if len(sys.argv) > 2 else None)
         raise

@@ -95,16 +95,22 @@ def plan_table(table: Table, protocol: str = "cpu", seeds: list[int] | None = No
 
 
 def run_table(run: TableRun, backend: str = "local", jobs: int = 1, address: str | None = None,
-              report_only: bool = False) -> TableRun:
-    """Run the cells of ``run`` that are not complete (none with ``report_only``) and read every
-    finished cell's metrics; a failed cell is recorded and the others go on."""
+              report_only: bool = False, variants: list[str] | None = None) -> TableRun:
+    """Run the cells of ``run`` that are not complete (none with ``report_only``; only those of the
+    variants labelled ``variants``, if given) and read every finished cell's metrics; a failed cell
+    is recorded and the others go on."""
     from xrobot.report import RunDir
 
     if backend not in BACKENDS:
         raise bad_choice("backend", backend, BACKENDS)
     if jobs < 1:
         raise XRobotError(f"--jobs must be >= 1, got {jobs}")
-    todo = [] if report_only else [c for c in run.cells if c.state != "complete"]
+    labels = list(dict.fromkeys(c.variant.label for c in run.cells))
+    for label in variants or ():
+        if label not in labels:
+            raise bad_choice("variant", label, labels)
+    todo = [] if report_only else [c for c in run.cells if c.state != "complete"
+                                   and (variants is None or c.variant.label in variants)]
     start = time.time()
     if todo:
         print(f"{len(run.cells) - len(todo)} of {len(run.cells)} cells complete; running {len(todo)} "
