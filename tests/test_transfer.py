@@ -341,3 +341,23 @@ def test_joint_control_transfers_end_to_end_across_action_sizes(tmp_path):
     for domain, dim in ((0, 32), (1, 37)):
         action = policy.act(np.zeros(dim, np.float32), domain=domain, task=4)
         assert action.shape == (policy.action_dims[domain],) and np.all(np.abs(action) <= 1)
+
+
+def test_a_run_made_before_an_option_existed_is_the_same_run(tiny_run, tmp_path):
+    """A complete run whose config.json predates an option (its field missing) took that option's
+    default then: it stays complete for the same command, not a run 'made with other options'."""
+    import shutil
+
+    from xrobot.pipeline import run_state
+    from xrobot.transfer import RobotDomain
+
+    cfg, _ = tiny_run
+    old = tmp_path / "old"
+    shutil.copytree(cfg.out, old)
+    saved = json.loads((old / "config.json").read_text())
+    for section in ("transfer", "align"):
+        for field in ("bc_reduction", "tanh_latents"):
+            saved[section].pop(field, None)
+    (old / "config.json").write_text(json.dumps(saved))
+    same = TransferConfig(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__}, "out": str(old)}).validate()
+    assert run_state(same, RobotDomain(same)) == "complete"

@@ -231,7 +231,8 @@ def resumable_alignment(run_dir: str | Path, cfg: AlignConfig,
     payload = read_payload(path)
     have_meta = json.loads(payload.get("meta_json", "{}")).get("alignment") or {}
     labels = ("aligned with", "now")
-    diff = config_differences(cfg.to_dict(), payload.get("config", {}), ignore=("device",), labels=labels)
+    diff = config_differences(cfg.to_dict(), payload.get("config", {}), defaults=type(cfg)().to_dict(),
+                              ignore=("device",), labels=labels)
     diff += config_differences(alignment, have_meta, labels=labels)
     if diff:
         raise XRobotError(f"{str(path.parent)!r} is an unfinished run whose alignment was made with other "

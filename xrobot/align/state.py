@@ -91,8 +91,9 @@ def read_align_state(path: str | Path, cfg: AlignConfig, fingerprint: str | None
     if payload.get("format_version") != _FORMAT_VERSION:
         raise XRobotError(f"{str(path)!r} has alignment-state format {payload.get('format_version')}, "
                           f"this xrobot resumes format {_FORMAT_VERSION}; delete it to align from the start")
-    diff = config_differences(cfg.to_dict(), json.loads(payload["config_json"]), ignore=_RESUMABLE_FIELDS,
-                              labels=("saved", "now"))
+    # a field the state predates had its default then
+    diff = config_differences(cfg.to_dict(), json.loads(payload["config_json"]), defaults=type(cfg)().to_dict(),
+                              ignore=_RESUMABLE_FIELDS, labels=("saved", "now"))
     if diff:
         raise XRobotError(f"{str(path)!r} is an interrupted alignment with other options "
                           f"({'; '.join(diff)}); rerun with its options to resume it, or use another "

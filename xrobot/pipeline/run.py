@@ -333,7 +333,9 @@ def _claim(run: RunDir, cfg: Any, settings: Any, domain: Domain, clear: bool = T
     want = {k: v for k, v in asdict(cfg).items() if k not in _NOT_IN_NAME}
     diff = config_differences(want, saved.get(domain.config_key, {}), defaults=defaults, labels=labels)
     if not diff:  # the same run options: the same training config, unless xrobot's defaults changed
-        diff = config_differences(settings.to_dict(), saved.get("align", {}), ignore=("device",), labels=labels)
+        # (a training field the run predates had its default then)
+        diff = config_differences(settings.to_dict(), saved.get("align", {}), defaults=type(settings)().to_dict(),
+                                  ignore=("device",), labels=labels)
     state = run.read_status().get("state", "unknown")
     if cfg.overwrite:
         if clear:
