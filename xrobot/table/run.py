@@ -113,8 +113,10 @@ def run_table(run: TableRun, backend: str = "local", jobs: int = 1, address: str
                                    and (variants is None or c.variant.label in variants)]
     start = time.time()
     if todo:
-        print(f"{len(run.cells) - len(todo)} of {len(run.cells)} cells complete; running {len(todo)} "
-              f"on {backend} ({jobs} at a time)", file=sys.stderr, flush=True)
+        complete = sum(c.state == "complete" for c in run.cells)
+        print(f"{complete} of {len(run.cells)} cells complete; running {len(todo)}"
+              f"{' (of the variants ' + ', '.join(variants) + ')' if variants else ''} on {backend} ({jobs} at a time)",
+              file=sys.stderr, flush=True)
         run.family.prepare_data([c.config for c in todo], jobs)
         runner = _run_local if backend == "local" else _run_ray
         runner(run, todo, jobs, address)
