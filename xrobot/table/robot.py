@@ -49,7 +49,8 @@ class RobotFamily(Family):
     protocols = PROTOCOLS
     module = __name__
     columns = (("discriminator accuracy", _last_align("disc_accuracy")),
-               ("encoder gradient, lambda L_align / BC", _gradient_ratio))
+               ("encoder gradient, lambda L_align / BC", _gradient_ratio),
+               ("latent norm", _last_align("latent_norm")))
 
     def targets(self, row: Mapping[str, Any], count: int) -> list[int]:
         order = (4, 0, 8) if count == 1 else TARGET_TASKS  # one target: the centre
