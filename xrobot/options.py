@@ -38,7 +38,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 __all__ = ["option", "field_docs", "add_options", "given_options", "non_default_options", "option_flag",
-           "config_differences"]
+           "config_differences", "config_from_dict"]
 
 _META = "xrobot.option"
 
@@ -191,3 +191,16 @@ def config_differences(want: Mapping, have: Mapping, defaults: Mapping | None = 
 
 def _plain(value):
     return json.loads(json.dumps(value, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+
+
+def config_from_dict(cls: type, data: Mapping) -> Any:
+    """``cls(**data)`` for a config dataclass saved as a plain dict; unknown keys are an error
+    naming the class and its valid fields (a typo must not pass silently)."""
+    from xrobot.errors import XRobotError
+
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise XRobotError(f"unknown {cls.__name__} field(s) {', '.join(unknown)}; "
+                          f"valid fields: {', '.join(sorted(known))}")
+    return cls(**data)

@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 from xrobot.align.losses import ADV_FORMS, BC_REDUCTIONS
 from xrobot.align.sampling import check_epoch_bounds
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.options import config_from_dict
 from xrobot.options import config_differences  # re-exported: configs are compared where they are saved
 
 __all__ = ["AlignConfig", "config_differences", "ARCHITECTURE_FIELDS", "METHODS", "ACTIVATIONS", "ALIGN_LOSSES",
@@ -218,9 +219,4 @@ class AlignConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "AlignConfig":
         """Inverse of :meth:`to_dict`; unknown keys are an error (a typo must not pass silently)."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise XRobotError(f"unknown AlignConfig field(s) {', '.join(unknown)}; "
-                              f"valid fields: {', '.join(sorted(known))}")
-        return cls(**data)
+        return config_from_dict(cls, data)

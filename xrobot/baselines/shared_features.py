@@ -37,6 +37,7 @@ from xrobot.align.checkpoint import LoadedPolicy, read_payload, restore, write_p
 from xrobot.align.data import DomainData, Normalizer
 from xrobot.align.sampling import IndexStream, epoch_batches, steps_per_epoch
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.options import config_from_dict
 
 __all__ = ["SharedFeatureConfig", "SharedFeatureModel", "LoadedSharedFeatures", "SHARED_FEATURES_KIND",
            "POSITION_KEY", "GRIPPER_KEY", "FEATURES", "gripper_opening_map", "feature_map",
@@ -106,12 +107,8 @@ class SharedFeatureConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SharedFeatureConfig":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise XRobotError(f"unknown SharedFeatureConfig field(s) {', '.join(unknown)}; "
-                              f"valid fields: {', '.join(sorted(known))}")
-        return cls(**data)
+        """Inverse of :meth:`to_dict`; unknown keys are an error (a typo must not pass silently)."""
+        return config_from_dict(cls, data)
 
 
 def gripper_opening_map(gripper_qpos: np.ndarray, gripper_command: np.ndarray,

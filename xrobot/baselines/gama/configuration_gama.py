@@ -11,6 +11,7 @@ from typing import Any
 
 from xrobot.align.sampling import check_epoch_bounds
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.options import config_from_dict
 
 __all__ = ["GamaConfig", "SOURCE", "TARGET", "PHASES", "GEN_LOSSES", "ACTIVATIONS", "DEVICES",
            "ARCHITECTURE_FIELDS"]
@@ -142,9 +143,4 @@ class GamaConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "GamaConfig":
         """Inverse of :meth:`to_dict`; unknown keys are an error (a typo must not pass silently)."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise XRobotError(f"unknown GamaConfig field(s) {', '.join(unknown)}; "
-                              f"valid fields: {', '.join(sorted(known))}")
-        return cls(**data)
+        return config_from_dict(cls, data)
