@@ -245,6 +245,10 @@ def test_bad_input_names_value_and_choices(capsys, tmp_path, monkeypatch):
 
     with pytest.raises(XRobotError, match=r"unknown method 'dail'; valid choices: ours, ours-s, gama, shared-features"):
         MazeTransferConfig(method="dail").validate()
+    # the shared-feature baseline reads a robot's grip site: refused on the maze, before anything runs
+    with pytest.raises(XRobotError, match=r"^--method shared-features reads the robots' grip site .* not on this domain$"):
+        MazeTransferConfig(method="shared-features", out=str(tmp_path / "sf")).validate()
+    assert not (tmp_path / "sf").exists()
     with pytest.raises(XRobotError, match=r"unknown setting 'Q'"):
         MazeTransferConfig(setting="Q").validate()
     with pytest.raises(XRobotError, match=r"free cell of maze 'medium' \(3, 1\)"):
