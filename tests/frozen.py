@@ -6,7 +6,10 @@ that training and evaluation produce (loss histories, every evaluated episode, s
 it leaves out wall times, throughput and the run's own paths, which differ from run to run.
 Floating-point results depend on the CPU's kernels, so digests are recorded per machine
 fingerprint (CPU model, torch version and its CPU capability); on another machine the test is
-skipped with the command that records them there: ``XROBOT_RECORD_FROZEN=1 pytest -k frozen``.
+skipped with the command that records them there (it runs every test that checks a digest):
+``XROBOT_RECORD_FROZEN=1 python -m pytest tests/test_transfer.py tests/test_maze_transfer.py``.
+A change that alters training's floating-point order on purpose re-records them with it, and
+says so with its measured tolerance (``CHANGELOG.md``).
 """
 
 from __future__ import annotations
@@ -87,5 +90,5 @@ def check_frozen(name: str, run_dir: str | os.PathLike) -> None:
     want = golden.get(fp, {}).get(name)
     if want is None:
         pytest.skip(f"no frozen digest of {name!r} for this machine ({fp}); record with "
-                    f"XROBOT_RECORD_FROZEN=1 python -m pytest -k frozen")
+                    f"XROBOT_RECORD_FROZEN=1 python -m pytest tests/test_transfer.py tests/test_maze_transfer.py")
     assert digest == want, f"{name}: the run computed something else than the recorded run did"

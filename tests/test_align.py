@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 
@@ -324,6 +325,57 @@ def test_grouped_domain_batch_matches_per_domain_calls():
         assert torch.allclose(a[m], model(s[m], dom, k[m]), atol=1e-6)
 
 
+@pytest.mark.parametrize("method", ["ours", "ours-s"])
+def test_all_domains_through_the_shared_trunks_at_once_is_each_domain_alone(method):
+    """encode_domains / decode_domains (training's step: each domain's input layer on its batch,
+    the shared trunk once over all the rows) are encode / decode per domain: equal values and
+    equal gradients, to rounding, with different state and action sizes and batch sizes."""
+    cfg = tiny_cfg(method=method)
+    model = LatentPolicyModel([32, 37], [8, 7], 9, cfg)
+    states = [torch.randn(5, 32), torch.randn(3, 37)]
+    z = model.encode_domains(states)
+    alone = torch.cat([model.encode(s, d) for d, s in enumerate(states)])
+    assert z.shape == (8, cfg.latent_dim) and torch.allclose(z, alone, atol=1e-6)
+    latent_actions = list(model.policy(z, 2).split([5, 3]))
+    actions = model.decode_domains(latent_actions, states)
+    assert [a.shape for a in actions] == [(5, 8), (3, 7)]
+    for d, (a, az, s) in enumerate(zip(actions, latent_actions, states)):
+        assert torch.allclose(a, model.decode(az, d, s), atol=1e-6)
+
+    def grads(loss):
+        model.zero_grad(set_to_none=True)
+        loss.backward()
+        return {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
+
+    together = grads(sum(a.square().sum() for a in model.decode_domains(
+        list(model.policy(model.encode_domains(states), 2).split([5, 3])), states)))
+    separate = grads(sum(model(s, d, 2).square().sum() for d, s in enumerate(states)))
+    assert together.keys() == separate.keys()
+    for name in together:
+        assert torch.allclose(together[name], separate[name], rtol=1e-5, atol=1e-6), name
+    with pytest.raises(XRobotError, match="37 features"):
+        model.encode_domains([torch.randn(5, 32), torch.randn(3, 32)])
+    with pytest.raises(XRobotError, match="one batch of states per domain"):
+        model.encode_domains([torch.randn(5, 32)])
+
+
+def test_an_untrained_term_is_measured_without_changing_training(monkeypatch):
+    """The terms a step does not train on (here both: lam = 0) are measured on every
+    UNTRAINED_TERM_EVERY-th step: how often changes what is measured, never what is trained."""
+    import xrobot.align.train as train
+
+    runs = {}
+    for every in (1, 3, 1000):
+        monkeypatch.setattr(train, "UNTRAINED_TERM_EVERY", every)
+        model, history = trained_tiny(tiny_cfg(lam=0.0))
+        runs[every] = (weights(model), history)
+        assert all(v > 0 and math.isfinite(v) for v in history["mmd_loss"] + history["adv_loss"])
+    (w1, h1), (w3, h3), (w1000, _) = runs.values()
+    assert all(torch.equal(w1[k], w3[k]) and torch.equal(w1[k], w1000[k]) for k in w1)
+    assert h1["bc_loss"] == h3["bc_loss"] and h1["disc_accuracy"] == h3["disc_accuracy"]
+    assert h1["mmd_loss"] != h3["mmd_loss"]  # a third of the steps' batches: another estimate
+
+
 def test_ours_and_ours_s_decoder_inputs():
     ours = LatentPolicyModel([32, 37], [4, 4], 9, tiny_cfg(method="ours"))
     ours_s = LatentPolicyModel([32, 37], [4, 4], 9, tiny_cfg(method="ours-s"))
@@ -424,8 +476,7 @@ def test_encoder_gradients_are_measured_without_changing_training():
     actions = [torch.from_numpy(d.actions[:8]) for d in domains]
     tasks = torch.cat([torch.from_numpy(d.tasks[:8]) for d in domains])
     ids = torch.cat([torch.full((8,), d.domain) for d in domains])
-    tensors = [type("T", (), {"domain": d.domain}) for d in domains]
-    probe = encoder_gradients(model, states, tensors, tasks, actions, ids, tiny_cfg(lam=0.5))
+    probe = encoder_gradients(model, states, tasks, actions, ids, tiny_cfg(lam=0.5))
     assert set(probe) == {"encoder_grad_bc", "encoder_grad_align", "latent_norm"}
     assert all(torch.equal(before[k], v) for k, v in weights(model).items())
     assert all((g is None and p.grad is None) or torch.equal(g, p.grad) for g, p in zip(grads, model.parameters()))
@@ -538,9 +589,13 @@ def test_throughput_helpers():
     # the R1 penalty is a second pass through the discriminator, built and back-propagated
     r1 = dataclasses.replace(model.cfg, disc_grad_penalty=1.0)
     assert training_flops_per_sample(model, r1) == pytest.approx(training_flops_per_sample(model) + 6 * disc)
-    # a term only measured (lam = 0, or the MMD loss) is a forward of the discriminator, not a pass back
+    # a term only measured (lam = 0, or the MMD loss) is a forward of the discriminator, not a pass
+    # back, on one step in UNTRAINED_TERM_EVERY
+    from xrobot.align.train import UNTRAINED_TERM_EVERY
+
     for cfg in (dataclasses.replace(model.cfg, lam=0.0), dataclasses.replace(model.cfg, align_loss="mmd")):
-        assert training_flops_per_sample(model, cfg) == pytest.approx(training_flops_per_sample(model) - 4 * disc)
+        assert training_flops_per_sample(model, cfg) == pytest.approx(
+            training_flops_per_sample(model) - 6 * disc + 2 * disc / UNTRAINED_TERM_EVERY)
     # adaptation: the policy, and back through the frozen source decoder (domain 0's input layer)
     assert training_flops_per_sample(model, phase="adapt") == pytest.approx(6 * (policy + dec))
     assert training_flops_per_sample(model, phase="adapt", exact=True) == pytest.approx(
@@ -578,20 +633,23 @@ def test_epoch_batches_are_the_step_by_step_draws():
     assert len(chunked) == 7 and np.array_equal(torch.stack(chunked).numpy(), drawn)
 
 
+def _loop_adam(params, lr):
+    """torch's per-tensor Adam loop, the optimiser before the fused kernel."""
+    return torch.optim.Adam(params, lr=lr, foreach=False)
+
+
 def test_fused_adam_is_the_same_update_within_rounding(monkeypatch):
-    """train.FUSED_ADAM: torch's fused Adam kernel in place of its per-tensor loop; the same update
-    in another floating-point order, so a short alignment agrees closely, not bit for bit."""
+    """Training's fused Adam kernel and torch's per-tensor loop: the same update in another
+    floating-point order, so a short alignment agrees closely, not bit for bit."""
     import xrobot.align.train as train
 
-    runs = []
-    for fused in (False, True):
-        monkeypatch.setattr(train, "FUSED_ADAM", fused)
-        model, history = trained_tiny(tiny_cfg(disc_grad_penalty=1.0))
-        runs.append((weights(model), history))
-    (w0, h0), (w1, h1) = runs
+    fused_model, fused = trained_tiny(tiny_cfg(disc_grad_penalty=1.0))
+    monkeypatch.setattr(train, "_adam", _loop_adam)
+    loop_model, loop = trained_tiny(tiny_cfg(disc_grad_penalty=1.0))
+    w0, w1 = weights(loop_model), weights(fused_model)
     assert max((w0[k] - w1[k]).abs().max().item() for k in w0) < 1e-4
     for key in ("bc_loss", "adv_loss", "disc_loss"):
-        assert h0[key] == pytest.approx(h1[key], rel=1e-3, abs=1e-6)
+        assert loop[key] == pytest.approx(fused[key], rel=1e-3, abs=1e-6)
 
 
 # -- checkpoints -----------------------------------------------------------------------------------------
@@ -729,17 +787,19 @@ def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
 
 
 def test_a_state_written_by_the_adam_loop_resumes_on_the_loop(tmp_path, monkeypatch):
-    """An alignment interrupted before train.FUSED_ADAM existed (Adam's per-tensor loop) resumes
-    bit-identically under the fused default: the saved optimiser state keeps its own setting."""
+    """An alignment interrupted under Adam's per-tensor loop (the optimiser before the fused
+    kernel) resumes bit-identically on the loop under the fused default: the saved optimiser
+    state keeps its own setting."""
     import xrobot.align.train as train
 
     domains, cfg, state = tiny_problem(n=(200, 50)), tiny_cfg(align_epochs=4), tmp_path / "align_state.pt"
-    monkeypatch.setattr(train, "FUSED_ADAM", False)
+    fused_adam = train._adam
+    monkeypatch.setattr(train, "_adam", _loop_adam)
     straight, h_straight = trained_tiny(cfg, domains)
     seed_everything(cfg.seed)
     with pytest.raises(_Interrupt):
         align(LatentPolicyModel([4, 5], [2, 3], 4, cfg), domains, cfg, progress=_stop_after(2), state_file=state)
-    monkeypatch.setattr(train, "FUSED_ADAM", True)
+    monkeypatch.setattr(train, "_adam", fused_adam)
     resumed = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
     h_resumed = align(resumed, domains, cfg, state_file=state)
     assert all(torch.equal(a, b) for a, b in zip(weights(straight).values(), weights(resumed).values()))

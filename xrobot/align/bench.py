@@ -19,9 +19,10 @@ per row, 2 FLOPs each), for every *pass* of a batch through a network that the s
   and the discriminator twice: on the detached latents for its own update, and through the
   updated, frozen discriminator for the encoder's adversarial term (back-propagated only when
   that term is trained: ``lam > 0`` and ``align_loss="adversarial"``; otherwise a forward for the
-  metric). The R1 penalty (``disc_grad_penalty > 0``) differentiates the discriminator's input
-  gradient: that gradient is a second pass through the discriminator's layers, built and
-  back-propagated, ``6 x MACs`` more. Adaptation runs the policy and, back-propagated to its input,
+  metric, on every ``train.UNTRAINED_TERM_EVERY``-th step). Each domain's own layers see its share
+  of the batch, the shared trunks all of it in one pass, as the step runs them. The R1 penalty
+  (``disc_grad_penalty > 0``) differentiates the discriminator's input gradient: that gradient is
+  a second pass through the discriminator's layers, built and back-propagated, ``6 x MACs`` more. Adaptation runs the policy and, back-propagated to its input,
   the frozen decoder; the frozen encoder runs once per adaptation, not per step, and is not counted.
 * **Exact** (``exact=True``): the matmuls that actually run. Backward is two matmuls per layer,
   the weight gradient and the input gradient, and autograd skips the weight gradients of frozen
@@ -89,7 +90,8 @@ class Pass:
     ``layers``: ``(in_features, out_features)`` of each Linear layer, in order; ``share``: the
     fraction of the step's samples that make it (``1/D`` for a domain's own layers); ``backward``:
     gradients flow back through it; ``trains``: its weights get them; ``input_grad``: so does its
-    input (else the first layer's input-gradient matmul is skipped).
+    input (else the first layer's input-gradient matmul is skipped); ``every``: it runs on every
+    ``every``-th step only (a term measured, not trained: ``train.UNTRAINED_TERM_EVERY``).
     """
 
     name: str
@@ -98,8 +100,14 @@ class Pass:
     backward: bool = True
     trains: bool = True
     input_grad: bool = True
+    every: int = 1
 
     def flops_per_sample(self, exact: bool = False) -> float:
+        """FLOPs per sample of the step's batch, averaged over steps."""
+        return self.flops_when_run(exact) / self.every
+
+    def flops_when_run(self, exact: bool = False) -> float:
+        """FLOPs per sample of the step's batch on a step that runs this pass."""
         macs = [i * o for i, o in self.layers]
         if not self.backward:
             return self.share * 2.0 * sum(macs)
@@ -117,7 +125,10 @@ def _linears(*modules: nn.Module) -> tuple[tuple[int, int], ...]:
 
 def step_passes(model: LatentPolicyModel, cfg: AlignConfig | None = None, phase: str = "align") -> list[Pass]:
     """The network passes one training step of ``phase`` runs (see the module docstring), as
-    :func:`~xrobot.align.train.align` and :func:`~xrobot.align.train.adapt` run them."""
+    :func:`~xrobot.align.train.align` and :func:`~xrobot.align.train.adapt` run them: each
+    domain's own layers on its share of the batch, the shared trunks on all of it at once."""
+    from xrobot.align.train import UNTRAINED_TERM_EVERY
+
     cfg = cfg or model.cfg
     enc, dec, disc = model.encoder, model.decoder, model.discriminator
     policy, D = _linears(model.policy_net), model.num_domains
@@ -129,15 +140,17 @@ def step_passes(model: LatentPolicyModel, cfg: AlignConfig | None = None, phase:
     train_adv = cfg.lam > 0 and cfg.align_loss == "adversarial"
     penalty = cfg.disc_grad_penalty > 0
     action_anchored = cfg.action_anchor_weight > 0
-    passes = [Pass(f"encoder[{d}]", _linears(enc.inputs[d], enc.trunk), 1 / D, input_grad=False)
-              for d in range(D)]
+    passes = [Pass(f"encoder input[{d}]", _linears(enc.inputs[d]), 1 / D, input_grad=False) for d in range(D)]
+    passes.append(Pass("encoder trunk", _linears(enc.trunk)))
     passes.append(Pass("policy", policy, backward=cfg.use_bc or action_anchored))
-    passes += [Pass(f"decoder[{d}]", _linears(dec.inputs[d], dec.trunk, dec.heads[d]), 1 / D, backward=cfg.use_bc)
-               for d in range(D)]
+    passes += [Pass(f"decoder input[{d}]", _linears(dec.inputs[d]), 1 / D, backward=cfg.use_bc) for d in range(D)]
+    passes.append(Pass("decoder trunk", _linears(dec.trunk), backward=cfg.use_bc))
+    passes += [Pass(f"decoder head[{d}]", _linears(dec.heads[d]), 1 / D, backward=cfg.use_bc) for d in range(D)]
     passes.append(Pass("discriminator (own update)", _linears(disc), input_grad=penalty))
     if penalty:  # the input gradient, built with a graph and differentiated: a second pass
         passes.append(Pass("discriminator (R1 input gradient)", _linears(disc)))
-    passes.append(Pass("discriminator (adversarial term)", _linears(disc), backward=train_adv, trains=False))
+    passes.append(Pass("discriminator (adversarial term)", _linears(disc), backward=train_adv, trains=False,
+                       every=1 if train_adv else UNTRAINED_TERM_EVERY))
     return passes
 
 
@@ -149,7 +162,7 @@ def training_flops_per_sample(model: LatentPolicyModel, cfg: AlignConfig | None 
 
 
 def matmul_only_gflops(model: LatentPolicyModel, cfg: AlignConfig | None = None, phase: str = "align",
-                       batch: int | None = None, repeats: int = 10, rounds: int = 3) -> float:
+                       batch: int | None = None, repeats: int = 16, rounds: int = 3) -> float:
     """GFLOP/s (exact FLOPs) of the step's matmuls alone: every forward, weight-gradient and
     input-gradient matmul of :func:`step_passes` at the step's shapes, in order, on fresh random
     operands on the model's device, nothing else in between (no autograd, activation, loss or
@@ -157,37 +170,38 @@ def matmul_only_gflops(model: LatentPolicyModel, cfg: AlignConfig | None = None,
     shapes can reach."""
     cfg = cfg or model.cfg
     dev = model.device
-    passes = step_passes(model, cfg, phase)
     batch = batch or cfg.batch_size
     gen = torch.Generator(device="cpu").manual_seed(0)
-    ops, flops = [], 0.0
-    for p in passes:
+    ops = []  # (matmul, FLOPs, every)
+    for p in step_passes(model, cfg, phase):
         rows = max(1, round(batch * p.share))
         x = [torch.randn(rows, i, generator=gen).to(dev) for i, _ in p.layers]
         w = [torch.randn(o, i, generator=gen).to(dev) for i, o in p.layers]
         b = [torch.randn(o, generator=gen).to(dev) for _, o in p.layers]
         g = [torch.randn(rows, o, generator=gen).to(dev) for _, o in p.layers]
-        for k in range(len(p.layers)):
-            ops.append(lambda k=k, x=x, w=w, b=b: torch.addmm(b[k], x[k], w[k].t()))
+        for k, (i, o) in enumerate(p.layers):
+            ops.append((lambda k=k, x=x, w=w, b=b: torch.addmm(b[k], x[k], w[k].t()), 2.0 * rows * i * o, p.every))
         if p.backward:
             for k in reversed(range(len(p.layers))):
+                i, o = p.layers[k]
                 if p.trains:
-                    ops.append(lambda k=k, g=g, x=x: g[k].t() @ x[k])
+                    ops.append((lambda k=k, g=g, x=x: g[k].t() @ x[k], 2.0 * rows * i * o, p.every))
                 if k > 0 or p.input_grad:
-                    ops.append(lambda k=k, g=g, w=w: g[k] @ w[k])
-        flops += p.flops_per_sample(exact=True) * batch
-    for op in ops:  # warm-up
+                    ops.append((lambda k=k, g=g, w=w: g[k] @ w[k], 2.0 * rows * i * o, p.every))
+    for op, _, _ in ops:  # warm-up
         op()
+    flops = sum(op_flops for step in range(repeats) for _, op_flops, every in ops if step % every == 0)
     best = float("inf")
     for _ in range(rounds):
         _sync(dev)
         start = time.perf_counter()
-        for _ in range(repeats):
-            for op in ops:
-                op()
+        for step in range(repeats):
+            for op, _, every in ops:
+                if step % every == 0:
+                    op()
         _sync(dev)
         best = min(best, time.perf_counter() - start)
-    return flops * repeats / best / 1e9
+    return flops / best / 1e9
 
 
 def _random_domains(cfg: AlignConfig, state_dims: list[int], action_dims: list[int], num_tasks: int,

@@ -72,6 +72,10 @@ class StateEncoder(nn.Module):
     def forward(self, s: torch.Tensor, d: int) -> torch.Tensor:
         return self.trunk(self.inputs[d](s))
 
+    def forward_domains(self, states: list[torch.Tensor]) -> torch.Tensor:
+        """``states[d]`` through domain ``d``'s input layer, then every row through the trunk at once."""
+        return self.trunk(torch.cat([self.inputs[d](s) for d, s in enumerate(states)]))
+
 
 class CommonPolicy(nn.Module):
     """``pi(z, k) -> a_z``, shared by all domains; the task id enters as a one-hot."""
@@ -106,12 +110,27 @@ class ActionDecoder(nn.Module):
         self.heads = nn.ModuleList(nn.Linear(cfg.hidden, a) for a in action_dims)
 
     def forward(self, az: torch.Tensor, d: int, s: torch.Tensor | None = None) -> torch.Tensor:
-        if self.with_state:
-            if s is None:
-                raise XRobotError("method 'ours-s' decodes from (a_z, s): pass the state s")
-            az = torch.cat([az, s], dim=-1)
+        return self._head(self.trunk(self.inputs[d](self._input(az, s))), d)
+
+    def forward_domains(self, latent_actions: list[torch.Tensor],
+                        states: list[torch.Tensor] | None = None) -> list[torch.Tensor]:
+        """Domain ``d``'s batch through its input layer, every row through the trunk at once, then
+        each domain's rows through its head: one action tensor per domain."""
+        states = states if states is not None else [None] * len(latent_actions)
+        hidden = self.trunk(torch.cat([self.inputs[d](self._input(az, s))
+                                       for d, (az, s) in enumerate(zip(latent_actions, states))]))
+        return [self._head(h, d) for d, h in enumerate(hidden.split([len(az) for az in latent_actions]))]
+
+    def _input(self, az: torch.Tensor, s: torch.Tensor | None) -> torch.Tensor:
+        if not self.with_state:
+            return az
+        if s is None:
+            raise XRobotError("method 'ours-s' decodes from (a_z, s): pass the state s")
+        return torch.cat([az, s], dim=-1)
+
+    def _head(self, hidden: torch.Tensor, d: int) -> torch.Tensor:
         # Always tanh: actions live in [-1, 1] (paper C.3, "only the last layer of the decoder").
-        return torch.tanh(self.heads[d](self.trunk(self.inputs[d](az))))
+        return torch.tanh(self.heads[d](hidden))
 
 
 class DomainDiscriminator(nn.Module):
@@ -207,6 +226,25 @@ class LatentPolicyModel(nn.Module):
             lambda dom, m: self.decoder(az[m], dom, None if s is None else s[m]), d, len(az),
             x=s if self.decoder.with_state else None)
 
+    def encode_domains(self, states: list[torch.Tensor]) -> torch.Tensor:
+        """Latent states of one batch per domain (``states[d]`` is domain ``d``'s, all domains in
+        order), concatenated in that order: :meth:`encode` of each, with the shared trunk run once
+        over all the rows (one matmul per layer instead of one per domain, and no sum of the
+        domains' weight gradients after the backward pass). The same function; values agree to
+        rounding."""
+        self._check_batches(states, "states")
+        return self.encoder.forward_domains(states)
+
+    def decode_domains(self, latent_actions: list[torch.Tensor],
+                       states: list[torch.Tensor] | None = None) -> list[torch.Tensor]:
+        """Actions of one batch of latent actions per domain (all domains in order; ``states``
+        likewise, needed for ``ours-s``), one tensor per domain, since their action sizes may
+        differ: :meth:`decode` of each, with the shared trunk run once (see :meth:`encode_domains`)."""
+        self._check_batches(latent_actions, "latent actions")
+        if states is not None:
+            self._check_batches(states, "states")
+        return self.decoder.forward_domains(latent_actions, states)
+
     def forward(self, s: torch.Tensor, d: Domain, k: int | torch.Tensor) -> torch.Tensor:
         """The full policy: action for state ``s`` of domain ``d`` in task ``k``."""
         return self.decode(self.policy(self.encode(s, d), k), d, s)
@@ -221,6 +259,14 @@ class LatentPolicyModel(nn.Module):
         if not 0 <= d < self.num_domains:
             raise bad_choice("domain", d, range(self.num_domains))
         return d
+
+    def _check_batches(self, batches: list[torch.Tensor], what: str) -> None:
+        if len(batches) != self.num_domains:
+            raise XRobotError(f"need one batch of {what} per domain ({self.num_domains}), got {len(batches)}")
+        if what == "states":
+            for dom, s in enumerate(batches):
+                if s.shape[-1] != self.state_dims[dom]:
+                    raise XRobotError(f"domain {dom} states have {self.state_dims[dom]} features, got {s.shape[-1]}")
 
     def _tasks(self, k: int | torch.Tensor, n: int, device: torch.device) -> torch.Tensor:
         if isinstance(k, torch.Tensor):

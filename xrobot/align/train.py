@@ -112,20 +112,19 @@ def _action_anchor_loss(az: torch.Tensor, actions: torch.Tensor) -> torch.Tensor
     return F.mse_loss(az[:, :actions.shape[1]], actions)
 
 
-#: Adam as torch's fused kernel (``fused=True``: one pass over each parameter's weights, gradient
-#: and moments, on CPU and CUDA) instead of its per-tensor loop of seven elementwise ops, each a
-#: pass over memory. The same update in another floating-point order: one step's weights
-#: agree with the loop's to rounding (~1e-8), and over a run the two drift apart as any two
-#: rounding orders do. ``False`` restores the loop, and with it runs bit-identical to the code
-#: before the fused kernel (an alignment state saved by that code resumes on the loop either way).
-#: Off until success rates over seeds are measured with it on (scripts/bench_train.py measures
-#: its speed): every published number was made with the loop.
-FUSED_ADAM = False
+#: A term a step does not train on (the adversarial term at lam = 0 or beside MMD, MMD beside the
+#: adversarial term) is still measured, for the record, on every this-many-th step of an epoch, its
+#: first included: its epoch mean is estimated from those steps. Measured at every step, the MMD's
+#: N x N kernel and the extra pass through the discriminator cost about a tenth of a step.
+UNTRAINED_TERM_EVERY = 8
 
 
 def _adam(params, lr: float) -> torch.optim.Adam:
-    """The optimiser of both phases (see :data:`FUSED_ADAM`)."""
-    return torch.optim.Adam(params, lr=lr, fused=True if FUSED_ADAM else None)
+    """The optimiser of both phases: Adam as torch's fused kernel (one pass over each parameter's
+    weights, gradient and moments, on CPU and CUDA), not its per-tensor loop of seven elementwise
+    passes over memory; the same update, in another floating-point order. An alignment state saved
+    with the loop (``fused`` unset in its ``param_groups``) resumes on the loop."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
 
 
 def _check_finite(row: dict) -> None:
@@ -148,7 +147,7 @@ def _finish_epoch(history: History, row: dict, progress: Progress | None) -> Non
         progress(row)
 
 
-def encoder_gradients(model: LatentPolicyModel, states: list[torch.Tensor], tensors: list, tasks: torch.Tensor,
+def encoder_gradients(model: LatentPolicyModel, states: list[torch.Tensor], tasks: torch.Tensor,
                       actions: list[torch.Tensor], dom_ids: torch.Tensor, cfg: AlignConfig) -> dict[str, float]:
     """What pulls on the encoder, measured on one batch (the epoch's last) after the epoch's
     updates, without touching any weight, gradient or random stream: the norm of the encoder's
@@ -157,11 +156,10 @@ def encoder_gradients(model: LatentPolicyModel, states: list[torch.Tensor], tens
     encoder_grad_align, latent_norm``."""
     params = [p for p in model.encoder.parameters() if p.requires_grad]
     with torch.enable_grad():
-        z = torch.cat([model.encode(s, t.domain) for s, t in zip(states, tensors)])
-        per_domain = len(states[0])
-        az = model.policy(z, tasks).split(per_domain)
-        bc = torch.stack([bc_loss(model.decode(a, t.domain, s), act, cfg.bc_reduction)
-                          for a, s, t, act in zip(az, states, tensors, actions)]).mean()
+        z = model.encode_domains(states)
+        az = model.policy(z, tasks).split([len(s) for s in states])
+        bc = torch.stack([bc_loss(pred, act, cfg.bc_reduction)
+                          for pred, act in zip(model.decode_domains(list(az), states), actions)]).mean()
         if cfg.align_loss == "adversarial":
             with frozen(model.discriminator):
                 term = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
@@ -208,7 +206,8 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     the encoder (``encoder_grad_bc, encoder_grad_align, latent_norm``: :func:`encoder_gradients`) and
     ``bc_loss_domain<d>`` for each domain (``bc_loss`` is their mean), all means over the
     epoch's steps; accuracy is on each step's batch before the discriminator's update; the term
-    not trained on is measured all the same, so runs of either kind report both), ``steps,
+    not trained on is measured all the same, without a graph, on every
+    :data:`UNTRAINED_TERM_EVERY`-th step, so runs of either kind report both), ``steps,
     samples, wall_s, samples_per_s`` (samples = state-action pairs through the model, all domains
     together).
 
@@ -264,19 +263,27 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     penalty = cfg.disc_grad_penalty > 0
     mmd_tasks = cfg.task_conditioned_disc
 
+    # epoch means: the untrained terms are summed over their measuring steps only
+    counts = torch.full((len(metric_names) + len(tensors),), float(steps), device=device)
+    measuring_steps = float(len(range(0, steps, UNTRAINED_TERM_EVERY)))
+    for name, trained in (("adv_loss", train_adv), ("mmd_loss", train_mmd)):
+        if not trained:
+            counts[metric_names.index(name)] = measuring_steps
+    not_measured = torch.zeros((), device=device)
+
     for epoch in range(done + 1, cfg.align_epochs + 1):
         start = time.perf_counter()
         # summed on device (one sync per epoch): metric_names, then each domain's BC loss
         sums = torch.zeros(len(metric_names) + len(tensors), device=device)
-        # each step's [D, per_domain] indices, drawn as one stream.next() per domain and step would
-        for step_rows in epoch_batches(streams, steps, device):
+        for step, step_rows in enumerate(epoch_batches(streams, steps, device)):
             batch = list(zip(tensors, step_rows))
             states = [t.states[i] for t, i in batch]
             tasks = torch.cat([t.tasks[i] for t, i in batch])
             actions = [t.actions[i] for t, i in batch]
+            measuring = step % UNTRAINED_TERM_EVERY == 0
 
             # 1. latent states; the common policy and the discriminator see all domains at once.
-            z = torch.cat([model.encode(s, t.domain) for s, t in zip(states, tensors)])
+            z = model.encode_domains(states)
 
             # 2. discriminator: learn to classify the domain of (detached) latents.
             z_disc = z.detach().requires_grad_(penalty)
@@ -292,15 +299,19 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
 
             # 3. encoder + policy + decoder: imitate, and fool the discriminator.
             az = model.policy(z, tasks).split(per_domain)
-            bc_per_domain = torch.stack([bc_loss(model.decode(a, t.domain, s), act, cfg.bc_reduction)
-                                         for a, s, t, act in zip(az, states, tensors, actions)])
+            bc_per_domain = torch.stack([bc_loss(pred, act, cfg.bc_reduction)
+                                         for pred, act in zip(model.decode_domains(list(az), states), actions)])
             bc = bc_per_domain.mean()
-            with frozen(model.discriminator), torch.set_grad_enabled(train_adv):
-                adv = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
-            with torch.set_grad_enabled(train_mmd):
-                mmd = latent_mmd(z, dom_ids, tasks if mmd_tasks else None, model.num_domains, model.num_tasks)
-            align_term = adv if cfg.align_loss == "adversarial" else mmd
-            loss = (bc if cfg.use_bc else 0.0) + cfg.lam * align_term
+            loss = bc if cfg.use_bc else 0.0
+            adv = mmd = not_measured
+            if train_adv or measuring:
+                with frozen(model.discriminator), torch.set_grad_enabled(train_adv):
+                    adv = adversarial_loss(model.discriminate(z, tasks), dom_ids, cfg.adv_form)
+            if train_mmd or measuring:
+                with torch.set_grad_enabled(train_mmd):
+                    mmd = latent_mmd(z, dom_ids, tasks if mmd_tasks else None, model.num_domains, model.num_tasks)
+            if train_adv or train_mmd:
+                loss = loss + cfg.lam * (adv if train_adv else mmd)
             extra = []
             if anchor_dim:  # the shared coordinates: z[:, :K] is each domain's anchor features
                 anchor = torch.stack([F.mse_loss(zd[:, :anchor_dim], t.anchors[i])
@@ -318,10 +329,10 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
             sums += torch.cat([torch.stack([bc.detach(), adv.detach(), d_loss.detach(),
                                             discriminator_accuracy(logits, dom_ids), mmd.detach(), *extra]),
                                bc_per_domain.detach()])
-        means = (sums / steps).tolist()
+        means = (sums / counts).tolist()
         per_domain_bc = {f"bc_loss_domain{t.domain}": v for t, v in zip(tensors, means[len(metric_names):])}
         wall = time.perf_counter() - start
-        probe = encoder_gradients(model, states, tensors, tasks, actions, dom_ids, cfg)
+        probe = encoder_gradients(model, states, tasks, actions, dom_ids, cfg)
         samples = steps * per_domain * len(tensors)
         row = {"phase": "align", "epoch": epoch, "epochs": cfg.align_epochs,
                **dict(zip(metric_names, means)), **per_domain_bc, **probe, "steps": steps, "samples": samples,
