@@ -83,6 +83,23 @@ def test_resume_collects_only_what_is_missing(small_collection, tmp_path):
         assert len(set(attempts)) == 3  # the resumed run continued with fresh attempts
 
 
+def test_a_file_that_holds_enough_is_only_read(small_collection, tmp_path):
+    """Asking for what a file already holds reads it and writes nothing, so it works while other
+    processes read the file (a table's cells training from it)."""
+    import hashlib
+    import shutil
+
+    import h5py
+
+    path = tmp_path / "held.hdf5"
+    shutil.copy(small_collection.path, path)
+    before = hashlib.sha256(path.read_bytes()).hexdigest()
+    with h5py.File(path, "r"):  # another reader holds it open
+        res = collect(CollectConfig(robot="UR5e", tasks=[0, 4], episodes=2, seed=3, out=str(path), progress=False))
+    assert res.steps == 0 and res.kept == {0: 2, 4: 2}
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == before
+
+
 def test_existing_file_of_another_robot_is_refused(small_collection):
     with pytest.raises(XRobotError, match="robot 'UR5e', not 'Sawyer'"):
         collect(CollectConfig(robot="Sawyer", tasks=[0], episodes=1, out=str(small_collection.path),

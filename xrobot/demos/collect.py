@@ -204,8 +204,11 @@ def collect(cfg: CollectConfig) -> CollectResult:
                    render=cfg.video > 0, image_size=cfg.video_size).validate()
     file_spec = EnvSpec(**{**asdict(spec), "render": False})
     check_demo_file_for_writing(out, cfg.robot, cfg.controller, MODEL_VERSION)
-    if cfg.episodes == 0:
-        return _nothing_to_collect(cfg, out)
+    held = _nothing_to_collect(cfg, out)
+    if all(n >= cfg.episodes for n in held.kept.values()):
+        # nothing to add: the file is only read, so runs reading it meanwhile (a table's cells) do
+        # not stop the collection that asks for what it already holds
+        return held
     _check_writable(out)
 
     writer = DemoWriter(out, _header(file_spec, cfg))
@@ -225,7 +228,7 @@ def _check_writable(out: Path) -> None:
 
 
 def _nothing_to_collect(cfg: CollectConfig, out: Path) -> CollectResult:
-    """``--episodes 0``: what the file holds, nothing built, nothing written."""
+    """What the file holds of ``cfg.tasks``, read only: nothing built, nothing written."""
     kept, stats = {k: 0 for k in cfg.tasks}, {}
     if out.exists() and out.stat().st_size > 0:
         from xrobot.data.hdf5 import DemoFile
