@@ -60,7 +60,7 @@ def test_no_flag_runs_the_default_recipe_and_paper_the_papers(monkeypatch):
     assert (best.recipe, best.method, best.lam, best.anchor_weight, best.action_anchor_weight, best.demos) == \
         ("default", "ours", 0.0, 1.0, 1.0, 300)
     assert best.out == "runs/Sawyer-UR5e_default_task4_seed0" and best.recipe_overrides is None
-    assert (paper.recipe, paper.method, paper.adv_form, paper.demos, paper.lam) == ("paper", "ours-s", "minimax", 600, 2.0)
+    assert (paper.recipe, paper.method, paper.adv_form, paper.demos, paper.lam) == ("paper", "ours-s", "probability", 600, 2.0)
     assert paper.recipe_overrides == ["lam"] and paper.out.startswith("runs/Sawyer-UR5e_paper_task4_seed0_")
     # no shared command under joint control: the default recipe takes no action anchor there
     assert (joint.method, joint.action_anchor_weight, joint.anchor_weight) == ("ours-s", 0.0, 1.0)

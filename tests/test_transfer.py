@@ -61,7 +61,7 @@ def test_a_recipe_runs_end_to_end_and_says_what_it_took(tiny_run, tmp_path, reci
     metrics = run_transfer(run_cfg)
     saved = json.loads(RunDir(run_cfg.out).config.read_text())
     want = {"default": {"method": "ours", "lam": 0.0, "anchor_weight": 1.0, "action_anchor_weight": 1.0},
-            "paper": {"method": "ours-s", "lam": 0.5, "adv_form": "minimax", "anchor_weight": 0.0}}[recipe]
+            "paper": {"method": "ours-s", "lam": 0.5, "adv_form": "probability", "anchor_weight": 0.0}}[recipe]
     assert {k: saved["transfer"][k] for k in want} == want and saved["transfer"]["recipe"] == recipe
     assert saved["align"]["method"] == want["method"] and saved["align"]["lam"] == want["lam"]
     overridden = {"default": ["align_epochs", "demos"], "paper": ["adapt_epochs", "align_epochs", "demos"]}

@@ -11,9 +11,13 @@
     No bundle: the options given and, for the rest, the config's field defaults (the commands
     written before recipes existed run as they did with ``--recipe none``).
 ``paper``
-    The paper's method as written (Sec. 4, App. C.3): ``ours-s``, the adversarial term of eq. (2)
-    in its minimax form with lambda 0.5, the Maze2D architecture and optimiser, 600 demonstrations
-    per task and 20 epochs in each phase, no addition of this package's.
+    The paper's method as written (Sec. 4, App. A, App. C.3): ``ours-s`` with lambda 0.5, the
+    Maze2D architecture and optimiser, 600 demonstrations per task and 20 epochs in each phase, no
+    addition of this package's. Of the text's readings of the encoder's adversarial term it takes
+    App. A's, the discriminator's probability of the true domain E[q(d | z)]: among the faithful
+    readings (that, eq. (2)'s log form, the confusion form, bounded latents, L_BC summed over the
+    action) it transferred best and kept the source robot's imitation where it was chosen
+    (``scripts/RESULTS.md``, "The paper's objective at 150 demos").
 """
 
 from __future__ import annotations
@@ -35,12 +39,13 @@ def _default(selection: Any) -> dict[str, Any]:
 
 
 def _paper(selection: Any) -> dict[str, Any]:
-    return {"method": "ours-s", "lam": 0.5, "align_loss": "adversarial", "adv_form": "minimax", "preset": "paper",
+    return {"method": "ours-s", "lam": 0.5, "align_loss": "adversarial", "adv_form": "probability", "preset": "paper",
             "demos": 600, "align_epochs": 20, "adapt_epochs": 20}
 
 
 RECIPES = {r.name: r for r in (
     Recipe("default", "the best measured configuration for the controller in use", _default),
     Recipe("none", "no bundle: the options given, the rest at the config's field defaults", lambda selection: {}),
-    Recipe("paper", "the paper's ours-s as written: eq. (2), lambda 0.5, 600 demos, 20 + 20 epochs", _paper),
+    Recipe("paper", "the paper's ours-s as written: App. A's adversarial term, lambda 0.5, 600 demos, 20 + 20 epochs",
+           _paper),
 )}
