@@ -265,8 +265,11 @@ class LatentPolicyModel(nn.Module):
             raise XRobotError(f"need one batch of {what} per domain ({self.num_domains}), got {len(batches)}")
         if what == "states":
             for dom, s in enumerate(batches):
-                if s.shape[-1] != self.state_dims[dom]:
-                    raise XRobotError(f"domain {dom} states have {self.state_dims[dom]} features, got {s.shape[-1]}")
+                self._check_state_size(dom, s)
+
+    def _check_state_size(self, dom: int, s: torch.Tensor, hint: str = "") -> None:
+        if s.shape[-1] != self.state_dims[dom]:
+            raise XRobotError(f"domain {dom} states have {self.state_dims[dom]} features, got {s.shape[-1]}{hint}")
 
     def _tasks(self, k: int | torch.Tensor, n: int, device: torch.device) -> torch.Tensor:
         if isinstance(k, torch.Tensor):
@@ -284,10 +287,8 @@ class LatentPolicyModel(nn.Module):
         ids = [int(d)] if not isinstance(d, torch.Tensor) else [int(v) for v in d.unique().tolist()]
         for dom in ids:
             self._check_domain(dom)
-            if x is not None and x.shape[-1] != self.state_dims[dom]:
-                raise XRobotError(f"domain {dom} states have {self.state_dims[dom]} features, got "
-                                  f"{x.shape[-1]} (one tensor can mix domains only when their "
-                                  f"state sizes agree)")
+            if x is not None:
+                self._check_state_size(dom, x, " (one tensor can mix domains only when their state sizes agree)")
         if not isinstance(d, torch.Tensor):
             return fn(ids[0], slice(None))
         d = d.to(self.device)
