@@ -899,10 +899,14 @@ def test_anchor_needs_anchors_of_one_size_that_fit_the_latent():
         align(model, tiny_problem(anchors=9), cfg)
     with pytest.raises(XRobotError, match=r"anchors must be \[N, K\] with N = 3 samples, got shape \(2, 1\)"):
         DomainData(np.zeros((3, 2)), np.zeros((3, 1)), [0, 0, 1], 0, anchors=np.zeros((2, 1)))
-    # anchors travel with a task selection, and without anchor_weight they are ignored
+    with pytest.raises(XRobotError, match=r"action_anchors must be \[N, K\] with N = 3 samples, got shape \(3,\)"):
+        DomainData(np.zeros((3, 2)), np.zeros((3, 1)), [0, 0, 1], 0, action_anchors=np.zeros(3))
+    # anchors of both kinds travel with a task selection, and without their weights they are ignored
     d = tiny_problem(anchors=2)[0]
+    d.action_anchors = np.arange(2 * len(d), dtype=np.float32).reshape(-1, 2)
     sel = d.select_tasks(1)
     np.testing.assert_array_equal(sel.anchors, d.anchors[d.tasks == 1])
+    np.testing.assert_array_equal(sel.action_anchors, d.action_anchors[d.tasks == 1])
     assert "anchor_loss" not in align(LatentPolicyModel([4, 5], [2, 3], 4, tiny_cfg()), tiny_problem(anchors=2),
                                       tiny_cfg())
 
@@ -910,11 +914,15 @@ def test_anchor_needs_anchors_of_one_size_that_fit_the_latent():
 # -- the shared-action anchor (AlignConfig.action_anchor_weight) -----------------------------------
 
 def _latent_action_error(model, domains) -> list[float]:
-    """Per domain: mean squared distance of a_z[:, :A] from the domain's own action."""
+    """Per domain: mean squared distance of a_z[:, :K] from the domain's anchor targets (its
+    ``action_anchors``, else its own action)."""
+    errors = []
     with torch.no_grad():
-        return [float(((model.policy(model.encode(torch.from_numpy(d.states), d.domain),
-                                     torch.from_numpy(d.tasks))[:, :d.action_dim].numpy() - d.actions) ** 2).mean())
-                for d in domains]
+        for d in domains:
+            targets = d.actions if d.action_anchors is None else d.action_anchors
+            az = model.policy(model.encode(torch.from_numpy(d.states), d.domain), torch.from_numpy(d.tasks))
+            errors.append(float(((az[:, :targets.shape[1]].numpy() - targets) ** 2).mean()))
+    return errors
 
 
 def test_action_anchor_writes_the_command_in_the_first_latent_action_components():
@@ -945,14 +953,53 @@ def test_action_anchor_writes_the_command_in_the_first_latent_action_components(
 def test_action_anchor_needs_one_action_size_that_fits_the_latent_action():
     cfg = tiny_cfg(action_anchor_weight=1.0)
     model = LatentPolicyModel([4, 5], [2, 3], 4, cfg)
-    with pytest.raises(XRobotError, match=r"needs actions of one size in every domain \(the same command\); "
-                                          r"got action sizes per domain \{0: 2, 1: 3\}"):
+    with pytest.raises(XRobotError, match=r"needs latent-action anchor targets of one size in every domain \(the "
+                                          r"same command, or action_anchors\); got sizes per domain \{0: 2, 1: 3\}"):
         align(model, tiny_problem(), cfg)
     wide = tiny_problem(action_dims=(9, 9))
-    with pytest.raises(XRobotError, match=r"9 action components do not fit in the latent action \(latent_dim=8\)"):
+    with pytest.raises(XRobotError, match=r"9 action-anchor components do not fit in the latent action "
+                                          r"\(latent_dim=8\)"):
         align(LatentPolicyModel([4, 5], [9, 9], 4, cfg), wide, cfg)
-    with pytest.raises(XRobotError, match="9 action components do not fit"):
+    with pytest.raises(XRobotError, match="9 action-anchor components do not fit"):
         adapt(LatentPolicyModel([4, 5], [9, 9], 4, cfg), wide[0], cfg)
+    # targets of one size make actions of different sizes anchorable; of two sizes they do not
+    targets = [DomainData(d.states, d.actions, d.tasks, d.domain, action_anchors=np.ones((len(d), k)))
+               for d, k in zip(tiny_problem(), (2, 2))]
+    assert "action_anchor_loss" in align(LatentPolicyModel([4, 5], [2, 3], 4, cfg), targets, cfg)
+    targets[1].action_anchors = np.ones((len(targets[1]), 3), np.float32)
+    with pytest.raises(XRobotError, match=r"got sizes per domain \{0: 2, 1: 3\}"):
+        align(LatentPolicyModel([4, 5], [2, 3], 4, cfg), targets, cfg)
+
+
+def test_action_anchor_writes_shared_targets_when_the_domains_commands_differ():
+    """Domains whose commands differ (domain 1's action is domain 0's turned by 90 degrees, as
+    two robots' joint deltas differ) but that both measure the motion of the same process: with
+    that motion as ``action_anchors`` both domains' latent actions carry it, after alignment and
+    after adaptation on the source's target task."""
+    problem = Problem()
+
+    def with_motion(d: DomainData) -> DomainData:
+        # the process's motion is 0.15 x domain 0's command: what both domains measure alike
+        shared = d.actions if d.domain == 0 else np.stack([d.actions[:, 1], -d.actions[:, 0]], axis=1)
+        return DomainData(d.states, d.actions, d.tasks, d.domain, action_anchors=shared)
+
+    raw = [with_motion(problem.data(d, PROXY, n_traj=20)) for d in (0, 1)]
+    assert np.abs(raw[1].actions - raw[1].action_anchors).max() > 0.5  # domain 1's command is not the target
+    norms = fit_normalizers(raw)
+    domains = [n.apply(d) for n, d in zip(norms, raw)]
+    source_target = norms[0].apply(with_motion(problem.data(0, [TARGET], n_traj=20)))
+    errors = {}
+    for w in (0.0, 1.0):
+        cfg = small_cfg(method="ours-s", action_anchor_weight=w, align_epochs=10, adapt_epochs=20,
+                        min_steps_per_epoch=25)
+        seed_everything(0)
+        model = LatentPolicyModel([4, 5], [2, 2], 9, cfg)
+        align(model, domains, cfg)
+        errors[w] = _latent_action_error(model, domains)
+        adapt(model, source_target, cfg)
+        errors[w].append(_latent_action_error(model, [source_target])[0])
+    var = float(np.concatenate([d.action_anchors for d in domains]).var())
+    assert max(errors[1.0]) < 0.25 * var and min(errors[0.0]) > var
 
 
 def test_data_fingerprint_covers_anchors_and_is_unchanged_without_them():
@@ -970,6 +1017,8 @@ def test_data_fingerprint_covers_anchors_and_is_unchanged_without_them():
     assert data_fingerprint(plain) == h.hexdigest()
     anchored = [DomainData(d.states, d.actions, d.tasks, d.domain, anchors=np.zeros((len(d), 2))) for d in plain]
     assert data_fingerprint(anchored) != data_fingerprint(plain)
+    targets = [DomainData(d.states, d.actions, d.tasks, d.domain, action_anchors=np.ones((len(d), 2))) for d in plain]
+    assert data_fingerprint(targets) not in (data_fingerprint(plain), data_fingerprint(anchored))
 
 
 def test_a_diverged_loss_stops_training_naming_phase_epoch_and_loss(tmp_path):

@@ -235,6 +235,10 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
     ({"disc_grad_penalty": 1.0, "method": "gama"}, "--disc-grad-penalty .* not an option of method 'gama'"),
     ({"action_anchor_weight": 1.0, "controller": "joint"}, "needs one command for both robots: --controller osc .* "
                                                            "got --controller joint"),
+    ({"motion_anchor_weight": -1.0}, "--motion-anchor-weight must be >= 0, got -1.0"),
+    ({"motion_anchor_weight": 1.0, "action_anchor_weight": 1.0}, "--action-anchor-weight 1.0 and --motion-anchor-weight "
+                                                                 "1.0: both anchor the latent action; give one of them"),
+    ({"motion_anchor_weight": 1.0, "method": "gama"}, "--motion-anchor-weight .* not an option of method 'gama'"),
     ({"method": "shared-features", "controller": "joint"}, "--method shared-features runs one command on both "
                                                            "robots: --controller osc, got --controller joint"),
     ({"method": "shared-features", "lam": 0.0}, r"--lam \(lam=0.0\) is not an option of method 'shared-features'"),
@@ -321,26 +325,65 @@ def test_shared_feature_baseline_runs_end_to_end(tiny_run, tmp_path):
 
 def test_joint_control_transfers_end_to_end_across_action_sizes(tmp_path):
     """Under joint-position control the robots share no command (Sawyer 8-D, UR5e 7-D actions):
-    collect, align with the state anchor, adapt, evaluate with video, and a checkpoint that acts
-    as the in-memory policy did, on both robots."""
+    collect, align with the state anchor and the grip-site motion anchor, adapt, evaluate with
+    video, and a checkpoint that acts as the in-memory policy did, on both robots."""
     import numpy as np
 
     from xrobot.methods import policy_from_run
 
-    cfg = TransferConfig(controller="joint", method="ours-s", anchor_weight=1.0, seed=2, data_dir=str(tmp_path / "data"),
-                         out=str(tmp_path / "run"), **{**TINY, "source_episodes": 1})
+    cfg = TransferConfig(controller="joint", method="ours-s", anchor_weight=1.0, motion_anchor_weight=1.0, seed=2,
+                         data_dir=str(tmp_path / "data"), out=str(tmp_path / "run"), **{**TINY, "source_episodes": 1})
     metrics = run_transfer(cfg)
     run = RunDir(cfg.out)
     assert run.read_status()["state"] == "complete" and list(run.videos.glob("*.mp4"))
     policy = policy_from_run(run.path)
     assert policy.action_dims == [8, 7] and policy.meta["controller"] == "joint"
     assert metrics["evaluation"]["num_episodes"] == TINY["episodes"] and metrics["source_evaluation"]["robot"] == "Sawyer"
-    assert len(metrics["phases"]["align"]["history"]["anchor_loss"]) == TINY["align_epochs"]
+    history = {phase: metrics["phases"][phase]["history"] for phase in ("align", "adapt")}
+    assert len(history["align"]["anchor_loss"]) == TINY["align_epochs"]
+    assert len(history["align"]["action_anchor_loss"]) == TINY["align_epochs"]  # the motion, both phases
+    assert len(history["adapt"]["action_anchor_loss"]) == TINY["adapt_epochs"]
     again = evaluate_run(run.path, episodes=TINY["episodes"], video=0, progress=False, write=False)
     assert [e["success"] for e in again.to_dict()["episodes"]] == [e["success"] for e in metrics["evaluation"]["episodes"]]
     for domain, dim in ((0, 32), (1, 37)):
         action = policy.act(np.zeros(dim, np.float32), domain=domain, task=4)
         assert action.shape == (policy.action_dims[domain],) and np.all(np.abs(action) <= 1)
+
+
+def test_motion_anchor_targets_are_grip_site_motion_on_one_scale_and_the_gripper_closing():
+    """The targets of --motion-anchor-weight: each step's grip-site displacement, standardised by
+    one map pooled over both robots' arrays (so equal motions get equal targets), then +1 where
+    the gripper command closes and -1 where it opens or holds (0)."""
+    import numpy as np
+
+    from xrobot.data.dataset import DemoArrays
+    from xrobot.envs.layout import ANCHOR_KEY, StateLayout
+    from xrobot.transfer import _shared_motion
+
+    rng = np.random.default_rng(0)
+
+    def arrays(joints: int, n: int, robot: str) -> DemoArrays:
+        layout = StateLayout(("robot0_joint_pos_cos", ANCHOR_KEY), (joints, 3))
+        states = rng.normal(size=(n, joints + 3)).astype(np.float32)
+        next_states = states.copy()
+        next_states[:, joints:] += rng.normal(0.0, 0.01, size=(n, 3)).astype(np.float32)
+        actions = rng.uniform(-1, 1, size=(n, joints + 1)).astype(np.float32)
+        actions[:3, -1] = (0.0, 0.5, -0.5)
+        return DemoArrays(states, actions, np.zeros(n, np.int64), next_states, np.array([0]), layout, robot, "joint")
+
+    sawyer, ur5e = arrays(7, 50, "Sawyer"), arrays(6, 30, "UR5e")
+    motion = _shared_motion(sawyer, ur5e)
+    moved = lambda a: (a.next_states - a.states)[:, -3:].astype(np.float64)
+    pooled = np.concatenate([moved(sawyer), moved(ur5e)])
+    for a in (sawyer, ur5e):
+        targets = motion(a)
+        assert targets.shape == (len(a), 4) and targets.dtype == np.float32
+        np.testing.assert_allclose(targets[:, :3], (moved(a) - pooled.mean(0)) / pooled.std(0), rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(targets[:, 3], np.where(a.actions[:, -1] > 0, 1.0, -1.0))
+        assert list(targets[:3, 3]) == [-1.0, 1.0, -1.0]
+    both = np.concatenate([motion(sawyer), motion(ur5e)])[:, :3]
+    np.testing.assert_allclose(both.mean(0), 0.0, atol=1e-5)
+    np.testing.assert_allclose(both.std(0), 1.0, atol=1e-5)
 
 
 def test_a_run_made_before_an_option_existed_is_the_same_run(tiny_run, tmp_path):

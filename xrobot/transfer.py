@@ -64,6 +64,14 @@ class TransferConfig(TrainingOptions, RunOptions):
     phases the first latent-action components are pulled to the robot's own command, which both
     robots share under OSC control (the world-frame position delta and the gripper command), so
     equal commands get equal latent actions."""
+    motion_anchor_weight: float = option(0.0, metavar="W")
+    """Weight of the grip-site motion anchor (not in the paper; 0 is the paper's objective), the
+    latent-action anchor for any controller: in both phases the first four latent-action
+    components are pulled to what every robot measures alike, the grip site's world-frame
+    displacement over the step (standardised by one map pooled over both robots' proxy-task
+    demos) and whether the gripper is closing (+1, else -1). Under joint control, where the
+    robots share no command, each decoder learns on its proxy tasks to turn that motion into its
+    own joints. Not with --action-anchor-weight (one anchor for the latent action)."""
     workers: int = 1
     """Collection worker processes when demos are missing."""
 
@@ -92,9 +100,13 @@ class TransferConfig(TrainingOptions, RunOptions):
                 raise XRobotError(f"--proxy-tasks {self.proxy_tasks_used} must be a non-empty subset of "
                                   f"the tasks other than the target task {self.target_task}")
         for flag, weight in (("--anchor-weight", self.anchor_weight),
-                             ("--action-anchor-weight", self.action_anchor_weight)):
+                             ("--action-anchor-weight", self.action_anchor_weight),
+                             ("--motion-anchor-weight", self.motion_anchor_weight)):
             if not weight >= 0:
                 raise XRobotError(f"{flag} must be >= 0, got {weight}")
+        if self.action_anchor_weight > 0 and self.motion_anchor_weight > 0:
+            raise XRobotError(f"--action-anchor-weight {self.action_anchor_weight} and --motion-anchor-weight "
+                              f"{self.motion_anchor_weight}: both anchor the latent action; give one of them")
         if self.action_anchor_weight > 0 and self.controller != "osc":
             # joint-position deltas differ in size and meaning per robot (7 Sawyer, 6 UR5e joints)
             raise XRobotError(f"--action-anchor-weight needs one command for both robots: --controller osc "
@@ -159,7 +171,7 @@ class RobotDomain(Domain):
     """Two robosuite robots lifting a block at one of nine positions (:mod:`xrobot.envs`)."""
 
     config_key = "transfer"
-    method_options = ("anchor_weight", "action_anchor_weight")
+    method_options = ("anchor_weight", "action_anchor_weight", "motion_anchor_weight")
 
     @property
     def num_tasks(self) -> int:
@@ -288,7 +300,8 @@ def _load_domains(cfg: TransferConfig, paths: dict[str, Path]):
         raise XRobotError(f"{paths[cfg.src]} has no demos of target task {cfg.target_task}")
     src_proxy, src_target = src.select_tasks(cfg.proxy_tasks), src.select_tasks([cfg.target_task])
     anchor = _shared_anchor(src_proxy, tgt) if cfg.anchor_weight > 0 else (lambda a: None)
-    as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts, anchor(a))
+    motion = _shared_motion(src_proxy, tgt) if cfg.motion_anchor_weight > 0 else (lambda a: None)
+    as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts, anchor(a), motion(a))
     return (as_domain(src_proxy, SOURCE), as_domain(tgt, TARGET), as_domain(src_target, SOURCE),
             {"src": src.layout, "tgt": tgt.layout})
 
@@ -302,6 +315,29 @@ def _shared_anchor(*alignment_arrays):
     pooled = np.concatenate([position(a) for a in alignment_arrays])
     mean, std = pooled.mean(0), pooled.std(0)
     return lambda a: ((position(a) - mean) / std).astype(np.float32)
+
+
+def _grip_motion(a) -> np.ndarray:
+    """The grip site's world-frame displacement over each step of a demo array, ``[N, 3]``."""
+    from xrobot.envs.layout import ANCHOR_KEY
+
+    where = a.layout.slices()[ANCHOR_KEY]
+    return (a.next_states[:, where] - a.states[:, where]).astype(np.float64)
+
+
+def _shared_motion(*alignment_arrays):
+    """``motion(arrays)``: the targets of ``--motion-anchor-weight`` for a demo array, ``[N, 4]``:
+    its grip-site displacements, standardised by one map for every robot fitted on the
+    alignment's data (both robots' proxy-task demos), and +1 where the gripper command closes,
+    else -1 (robosuite's gripper actions close above 0 on every robot; an action of 0, which
+    holds the gripper where it is, counts as not closing)."""
+    pooled = np.concatenate([_grip_motion(a) for a in alignment_arrays])
+    mean, std = pooled.mean(0), pooled.std(0)
+
+    def motion(a) -> np.ndarray:
+        closing = np.where(a.actions[:, -1:] > 0, 1.0, -1.0)
+        return np.concatenate([(_grip_motion(a) - mean) / std, closing], axis=1).astype(np.float32)
+    return motion
 
 
 def summary_rows(metrics: dict) -> list[tuple[str, object]]:

@@ -126,11 +126,13 @@ class AlignConfig:
 
     action_anchor_weight: float = 0.0
     """Weight of the shared-action anchor (not in the paper; 0 is the paper's objective). With
-    ``w > 0`` every domain's actions must be the same kind of command, of one size ``A`` (the
-    robots' OSC position deltas, in the world frame both controllers share, and the gripper
-    command), and both phases add ``w * mean_d ||a_z_d[:, :A] - a_d||^2``: the first ``A``
-    latent-action components are the action itself in every domain, so every decoder reads the
-    command where the common policy writes it. The state anchor fixes where the target robot's
+    ``w > 0`` both phases add ``w * mean_d ||a_z_d[:, :K] - c_d||^2``: the first ``K``
+    latent-action components are each sample's anchor target ``c_d``, so every decoder reads it
+    where the common policy writes it. The targets are the data's ``action_anchors`` (a quantity
+    every domain measures alike, on one shared scale: the robot's grip-site motion), or, without
+    them, the actions themselves, which must then be the same kind of command, of one size, in
+    every domain (the robots' OSC position deltas, in the world frame both controllers share,
+    and the gripper command). The state anchor fixes where the target robot's
     latent *state* lies; what it leaves is each decoder's own reading of the latent action, learnt
     on its proxy tasks only (scripts/RESULTS.md, "The action anchor: a trade for ours-s")."""
 

@@ -26,6 +26,9 @@ class DomainData:
         anchors: optional ``[N, K]`` float32 anchor features (``AlignConfig.anchor_weight``):
             quantities every domain measures alike, already put on one shared scale (they are
             not touched by this domain's :class:`Normalizer`).
+        action_anchors: optional ``[N, K]`` float32 targets of the latent action's first ``K``
+            components (``AlignConfig.action_anchor_weight``), on one shared scale for every
+            domain; without them that anchor's targets are the actions themselves.
     """
 
     states: np.ndarray
@@ -34,6 +37,7 @@ class DomainData:
     domain: int
     episode_starts: np.ndarray | None = None
     anchors: np.ndarray | None = None
+    action_anchors: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         # Coerce once here so every consumer can rely on dtypes and shapes.
@@ -57,11 +61,14 @@ class DomainData:
             raise XRobotError(f"domain {self.domain}: task ids must be >= 0, got {self.tasks.min()}")
         if self.episode_starts is not None:
             self.episode_starts = np.asarray(self.episode_starts, dtype=np.int64)
-        if self.anchors is not None:
-            self.anchors = np.ascontiguousarray(self.anchors, dtype=np.float32)
-            if self.anchors.ndim != 2 or len(self.anchors) != n or self.anchors.shape[1] < 1:
-                raise XRobotError(f"domain {self.domain}: anchors must be [N, K] with N = {n} samples, "
-                                  f"got shape {self.anchors.shape}")
+        for name in ("anchors", "action_anchors"):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.ascontiguousarray(value, dtype=np.float32)
+                if value.ndim != 2 or len(value) != n or value.shape[1] < 1:
+                    raise XRobotError(f"domain {self.domain}: {name} must be [N, K] with N = {n} samples, "
+                                      f"got shape {value.shape}")
+                setattr(self, name, value)
 
     def __len__(self) -> int:
         return len(self.states)
@@ -83,7 +90,8 @@ class DomainData:
             raise XRobotError(f"domain {self.domain} has no samples of task(s) "
                               f"{wanted.tolist()}; tasks present: {present}")
         return DomainData(self.states[mask], self.actions[mask], self.tasks[mask], self.domain,
-                          anchors=None if self.anchors is None else self.anchors[mask])
+                          anchors=None if self.anchors is None else self.anchors[mask],
+                          action_anchors=None if self.action_anchors is None else self.action_anchors[mask])
 
 
 class Normalizer:

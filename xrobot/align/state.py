@@ -41,13 +41,14 @@ _RESUMABLE_FIELDS = ("device",)
 
 
 def data_fingerprint(domains: list[DomainData]) -> str:
-    """SHA-1 of every domain's arrays (states, actions, tasks, and anchors when present) in domain
-    order."""
+    """SHA-1 of every domain's arrays (states, actions, tasks, and the two kinds of anchors when
+    present) in domain order."""
     h = hashlib.sha1()
     for d in sorted(domains, key=lambda d: d.domain):
         h.update(np.int64(d.domain).tobytes())
         # anchors only when present: data without them hashes as it did before they existed
-        for a in (d.states, d.actions, d.tasks) + (() if d.anchors is None else (d.anchors,)):
+        extra = tuple(a for a in (d.anchors, d.action_anchors) if a is not None)
+        for a in (d.states, d.actions, d.tasks) + extra:
             a = np.ascontiguousarray(a)
             h.update(str((a.dtype.str, a.shape)).encode())
             h.update(a.tobytes())

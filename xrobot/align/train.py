@@ -69,6 +69,9 @@ class _Tensors:
         self.actions = torch.from_numpy(data.actions).to(device)
         self.tasks = torch.from_numpy(data.tasks).to(device)
         self.anchors = None if data.anchors is None else torch.from_numpy(data.anchors).to(device)
+        # the latent action's anchor targets: the data's own, else the actions (the OSC command)
+        self.action_anchors = (self.actions if data.action_anchors is None
+                               else torch.from_numpy(data.action_anchors).to(device))
 
 
 def _check_data(model: LatentPolicyModel, data: DomainData) -> None:
@@ -93,23 +96,25 @@ def _check_anchors(model: LatentPolicyModel, domains: list[DomainData], cfg: Ali
 
 
 def _check_action_anchor(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig) -> int:
-    """The action size A every domain must share when ``cfg.action_anchor_weight > 0`` (else 0)."""
+    """The size K of the latent action's anchor targets, which every domain must share, when
+    ``cfg.action_anchor_weight > 0`` (else 0): each domain's ``action_anchors``, or its actions."""
     if cfg.action_anchor_weight == 0:
         return 0
-    sizes = {d.domain: d.action_dim for d in domains}
+    sizes = {d.domain: (d.actions if d.action_anchors is None else d.action_anchors).shape[1] for d in domains}
     if len(set(sizes.values())) != 1:
-        raise XRobotError(f"action_anchor_weight={cfg.action_anchor_weight} needs actions of one size in every "
-                          f"domain (the same command); got action sizes per domain {sizes}")
-    a = next(iter(sizes.values()))
-    if a > model.cfg.latent_dim:
-        raise XRobotError(f"{a} action components do not fit in the latent action (latent_dim="
+        raise XRobotError(f"action_anchor_weight={cfg.action_anchor_weight} needs latent-action anchor targets of "
+                          f"one size in every domain (the same command, or action_anchors); got sizes per domain "
+                          f"{sizes}")
+    k = next(iter(sizes.values()))
+    if k > model.cfg.latent_dim:
+        raise XRobotError(f"{k} action-anchor components do not fit in the latent action (latent_dim="
                           f"{model.cfg.latent_dim})")
-    return a
+    return k
 
 
-def _action_anchor_loss(az: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """``||a_z[:, :A] - a||^2`` averaged: the latent action's first components are the action."""
-    return F.mse_loss(az[:, :actions.shape[1]], actions)
+def _action_anchor_loss(az: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """``||a_z[:, :K] - targets||^2`` averaged: the latent action's first components are the targets."""
+    return F.mse_loss(az[:, :targets.shape[1]], targets)
 
 
 #: A term a step does not train on (the adversarial term at lam = 0 or beside MMD, MMD beside the
@@ -199,8 +204,9 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
     With ``cfg.anchor_weight > 0`` the step's model loss also has ``anchor_weight * mean_d
     ||z_d[:, :K] - anchors_d||^2`` (every domain's data must carry anchors of one size K; see
     ``AlignConfig.anchor_weight``), reported as ``anchor_loss``; with ``cfg.action_anchor_weight
-    > 0``, ``action_anchor_weight * mean_d ||a_z_d[:, :A] - a_d||^2`` (every domain's actions of
-    one size A; ``AlignConfig.action_anchor_weight``), reported as ``action_anchor_loss``.
+    > 0``, ``action_anchor_weight * mean_d ||a_z_d[:, :K] - c_d||^2``, where ``c_d`` is the domain's
+    ``action_anchors`` or else its actions (of one size K in every domain;
+    ``AlignConfig.action_anchor_weight``), reported as ``action_anchor_loss``.
 
     Returns per-epoch ``bc_loss, adv_loss, disc_loss, disc_accuracy, mmd_loss``, what pulls on
     the encoder (``encoder_grad_bc, encoder_grad_align, latent_norm``: :func:`encoder_gradients`) and
@@ -318,8 +324,9 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
                                       for zd, (t, i) in zip(z.split(per_domain), batch)]).mean()
                 loss = loss + cfg.anchor_weight * anchor
                 extra.append(anchor.detach())
-            if action_anchored:  # the shared command: a_z[:, :A] is each domain's action
-                action_anchor = torch.stack([_action_anchor_loss(a, act) for a, act in zip(az, actions)]).mean()
+            if action_anchored:  # the shared command: a_z[:, :K] is each domain's action-anchor target
+                action_anchor = torch.stack([_action_anchor_loss(a, t.action_anchors[i])
+                                             for a, (t, i) in zip(az, batch)]).mean()
                 loss = loss + cfg.action_anchor_weight * action_anchor
                 extra.append(action_anchor.detach())
             opt.zero_grad(set_to_none=True)
@@ -393,7 +400,7 @@ def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None 
                 bc = bc_loss(model.decode(az, t.domain, t.states[i]), t.actions[i], cfg.bc_reduction)
                 loss = bc
                 if action_anchored:
-                    action_anchor = _action_anchor_loss(az, t.actions[i])
+                    action_anchor = _action_anchor_loss(az, t.action_anchors[i])
                     loss = bc + cfg.action_anchor_weight * action_anchor
                     total[1] += action_anchor.detach()
                 opt.zero_grad(set_to_none=True)

@@ -20,6 +20,7 @@ class LatentMethod(Method):
 
     names = ("ours", "ours-s")
     accepts = frozenset(TRAINING_OPTIONS) | {"align_from", "anchor_weight", "action_anchor_weight",
+                                             "motion_anchor_weight",
                                              "compare_no_adv", "proxy_check_episodes", "proxy_check_goals"}
     checkpoint_kind = "xrobot.align.checkpoint"
     resumable = True
@@ -32,7 +33,10 @@ class LatentMethod(Method):
                        align_loss=cfg.align_loss, adv_form=cfg.adv_form, bc_reduction=cfg.bc_reduction,
                        disc_grad_penalty=cfg.disc_grad_penalty,
                        anchor_weight=getattr(cfg, "anchor_weight", 0.0),
-                       action_anchor_weight=getattr(cfg, "action_anchor_weight", 0.0),
+                       # one latent-action anchor: the shared command's, or the grip-site motion's
+                       # (whose targets the domain's data carries as ``action_anchors``)
+                       action_anchor_weight=(getattr(cfg, "action_anchor_weight", 0.0)
+                                             or getattr(cfg, "motion_anchor_weight", 0.0)),
                        max_steps_per_epoch=cfg.max_steps_per_epoch,
                        min_steps_per_epoch=cfg.min_steps_per_epoch)
         if cfg.tanh_latents:  # the preset's choice otherwise (Maze-D/MR's are bounded already)

@@ -33,7 +33,7 @@ def add_table_command(subparsers) -> None:
                                           "--out. Rerun the same command to continue an interrupted table.")
     p.add_argument("name", metavar="NAME", help="one of: " + ", ".join(table_names()))
     p.add_argument("--protocol", default="cpu", help="paper, cpu (this machine's reduced scale), quick (a smoke test) or, for "
-                                                   "the robot, 150-demos (default cpu)")
+                                                   "the robot, 100-demos or 150-demos (default cpu)")
     p.add_argument("--seeds", default=None, help="e.g. 0-3 (default: the protocol's)")
     p.add_argument("--targets", default=None, help="target tasks or goals, e.g. 0,4,8 (default: the protocol's)")
     p.add_argument("--settings", default=None, help="maze tables: the settings to run, e.g. O,OA,D")

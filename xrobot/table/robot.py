@@ -27,6 +27,11 @@ PROTOCOLS = {p.name: p for p in (
                       "source episode per cell, one seed x one target task (4)",
              {"demos": 3, "align_epochs": 2, "adapt_epochs": 2, "max_steps_per_epoch": 5, "episodes": 2,
               "source_episodes": 1, "video": 0}, (0,), 1),
+    Protocol("100-demos", "the joint-control tables' scale: 100 demos per task and robot, 25 alignment and 20 "
+                          "adaptation epochs (every epoch a full pass over the data), 30 zero-shot and 20 source "
+                          "episodes per cell, four seeds x three target tasks (0, 4, 8)",
+             {"demos": 100, "align_epochs": 25, "adapt_epochs": 20, "episodes": 30, "source_episodes": 20, "video": 1},
+             (0, 1, 2, 3), 3),
     Protocol("150-demos", "the ablations' scale of scripts/RESULTS.md: 150 demos per task and robot, 25 alignment and "
                           "20 adaptation epochs, 30 zero-shot and 20 source episodes per cell, four seeds x three "
                           "target tasks (0, 4, 8)",
