@@ -5,8 +5,11 @@
     method without the adversarial term, its latent state's first components anchored to the
     gripper's world position and its latent action's first components to the robot's own command,
     which both robots share under OSC control. Joint-position control has no shared command, so
-    there the action anchor (refused there) gives way to the best measured configuration that
-    needs none: ``ours-s`` with the discriminator steadied by an R1 penalty, and the state anchor.
+    there the action anchor (refused there) gives way to the grip-site motion anchor, which pins
+    the latent action to what both robots measure alike (the grip site's displacement and the
+    gripper closing), with the state anchor and without the adversarial term, on ``ours-s``
+    (whose decoder reads the state, as turning a motion into joints needs); the best measured
+    joint configuration (``scripts/RESULTS.md``, "Joint-position control").
 ``none``
     No bundle: the options given and, for the rest, the config's field defaults (the commands
     written before recipes existed run as they did with ``--recipe none``).
@@ -35,7 +38,7 @@ def _default(selection: Any) -> dict[str, Any]:
     budget = {"demos": 300, "align_epochs": 25}
     if selection.controller == "osc":
         return {"method": "ours", "lam": 0.0, "anchor_weight": 1.0, "action_anchor_weight": 1.0, **budget}
-    return {"method": "ours-s", "lam": 0.5, "disc_grad_penalty": 1.0, "anchor_weight": 1.0, **budget}
+    return {"method": "ours-s", "lam": 0.0, "anchor_weight": 1.0, "motion_anchor_weight": 1.0, **budget}
 
 
 def _paper(selection: Any) -> dict[str, Any]:
