@@ -4,12 +4,12 @@
     The best configuration measured on Sawyer -> UR5e (``scripts/RESULTS.md``, "Recipes"): the
     method without the adversarial term, its latent state's first components anchored to the
     gripper's world position and its latent action's first components to the robot's own command,
-    which both robots share under OSC control. Joint-position control has no shared command, so
-    there the action anchor (refused there) gives way to the grip-site motion anchor, which pins
-    the latent action to what both robots measure alike (the grip site's displacement and the
-    gripper closing), with the state anchor and without the adversarial term, on ``ours-s``
-    (whose decoder reads the state, as turning a motion into joints needs); the best measured
-    joint configuration (``scripts/RESULTS.md``, "Joint-position control").
+    which both robots share under OSC control. Joint-position control has no shared command (the
+    action anchor is refused there), and there the best measured configuration is the GAMA
+    baseline, whose source policy is a plain MLP on the raw state and imitates the Sawyer's joint
+    motions better than the latent method's encoder-policy-decoder stack, with or without the
+    state and grip-site motion anchors (``scripts/RESULTS.md``, "Joint-position control at 100
+    demos").
 ``none``
     No bundle: the options given and, for the rest, the config's field defaults (the commands
     written before recipes existed run as they did with ``--recipe none``).
@@ -38,7 +38,7 @@ def _default(selection: Any) -> dict[str, Any]:
     budget = {"demos": 300, "align_epochs": 25}
     if selection.controller == "osc":
         return {"method": "ours", "lam": 0.0, "anchor_weight": 1.0, "action_anchor_weight": 1.0, **budget}
-    return {"method": "ours-s", "lam": 0.0, "anchor_weight": 1.0, "motion_anchor_weight": 1.0, **budget}
+    return {"method": "gama", **budget}
 
 
 def _paper(selection: Any) -> dict[str, Any]:

@@ -55,6 +55,7 @@ def apply_recipe(cls: type, recipes: dict[str, Recipe], name: str, given: dict[s
     if "method" in values and method != values["method"]:
         values = {k: v for k, v in values.items() if k not in OBJECTIVE_OPTIONS}
     if method in method_names():  # (an unknown method is refused by the config's validation)
-        governed = {o for m in method_names() for o in get_method(m).accepts}
+        # (the method itself is the recipe's choice, whichever method's options list names it)
+        governed = {o for m in method_names() for o in get_method(m).accepts} - {"method"}
         values = {k: v for k, v in values.items() if k not in governed or k in get_method(method).accepts}
     return cls(**{**values, **chosen, "recipe": name, "recipe_overrides": overridden or None})

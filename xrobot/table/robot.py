@@ -158,10 +158,13 @@ for _table in (
            Variant("minimax + R1 penalty (not in the paper)", {**_MINIMAX, "disc_grad_penalty": 1.0}),
            Variant("ours-s lam=0 (no adversarial term)", {"method": "ours-s", "lam": 0.0}))),
     Table("joint", "robot", "Table 7's layout under joint-position control: no command the robots share "
-          "(Sawyer 8-D, UR5e 7-D joint deltas)",
+          "(Sawyer 8-D, UR5e 7-D joint deltas); gama is the default recipe there",
           (Variant("ours-s lam=0", {"method": "ours-s", "lam": 0.0}), Variant("ours-s lam=0.5", {"method": "ours-s", "lam": 0.5}),
-           Variant("ours-s mmd", {"method": "ours-s", "align_loss": "mmd"}), Variant("gama", {"method": "gama"}),
-           Variant("default recipe", recipe="default")), rows=({"controller": "joint"},)),
+           Variant("ours-s mmd", {"method": "ours-s", "align_loss": "mmd"}),
+           Variant("gama", {"method": "gama"}),
+           Variant("ours-s lam=0 + state and motion anchors", {"method": "ours-s", "lam": 0.0, "anchor_weight": 1.0,
+                                                                "motion_anchor_weight": 1.0})),
+          rows=({"controller": "joint"},)),
     Table("recipes", "robot", "The recipes: the package's default against the paper's method",
           (Variant("default recipe", recipe="default"), Variant("paper recipe", recipe="paper")), calibration=True),
 ):
