@@ -151,7 +151,7 @@ def _cmd_diagnose(args) -> int:
 
     fmt = lambda v, sign="+": "-" if v is None else " ".join(f"{x:{sign}.1f}" for x in v)
     print("| run | zero-shot success | target belief bias x y z (cm) | its RMSE (cm) | source floor RMSE "
-          "(cm) | target action bias x y z |")
+          "(cm) | target action bias, first 3 components (OSC: x y z; joint: joints 1-3) |")
     print("|---|---|---|---|---|---|")
     for run_dir in args.run_dirs:
         diag = diagnose_run(run_dir, demos=args.demos, seed=args.seed, steps=args.steps,

@@ -234,7 +234,8 @@ def diagnose_run(run_dir: str | os.PathLike, demos: int = 100, seed: int = 0, st
 def summary_row(diagnosis: dict, success_rate: float | None = None) -> dict:
     """The numbers that decide a grasp, from one :func:`diagnose_run` result: on the target task,
     near the cube, the target gripper's belief bias and RMSE (cm, x y z) beside the source's
-    floor, and the target robot's action bias (x y z)."""
+    floor, and the target robot's action bias in its first three action components (the
+    world-frame x y z under OSC control, the first three joints under joint control)."""
     task, belief = diagnosis["target_task"], diagnosis["gripper_belief_cm"]
     near = lambda robot: belief[robot].get(str(task), {}).get("near_cube", {})
     src, tgt = near(diagnosis["src"]), near(diagnosis["tgt"])
