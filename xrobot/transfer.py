@@ -87,6 +87,11 @@ class TransferConfig(TrainingOptions, RunOptions):
 
             if self.recipe not in RECIPES:
                 raise bad_choice("recipe", self.recipe, tuple(RECIPES))
+        if self.action_anchor_weight > 0 and self.controller != "osc":
+            # joint-position deltas differ in size and meaning per robot (7 Sawyer, 6 UR5e joints);
+            # checked before the method's options: no method or recipe makes it apply
+            raise XRobotError(f"--action-anchor-weight needs one command for both robots: --controller osc "
+                              f"(its position delta and gripper command), got --controller {self.controller}")
         method = check_run_options(self, RobotDomain)
         if self.demos is None:
             raise XRobotError("--demos must be given (demos per task per robot)")
@@ -107,10 +112,6 @@ class TransferConfig(TrainingOptions, RunOptions):
         if self.action_anchor_weight > 0 and self.motion_anchor_weight > 0:
             raise XRobotError(f"--action-anchor-weight {self.action_anchor_weight} and --motion-anchor-weight "
                               f"{self.motion_anchor_weight}: both anchor the latent action; give one of them")
-        if self.action_anchor_weight > 0 and self.controller != "osc":
-            # joint-position deltas differ in size and meaning per robot (7 Sawyer, 6 UR5e joints)
-            raise XRobotError(f"--action-anchor-weight needs one command for both robots: --controller osc "
-                              f"(its position delta and gripper command), got --controller {self.controller}")
         method.training_config(self, RobotDomain(self))  # its own checks (learning rate, epochs, ...)
         if self.align_from is not None:
             self._adopt_alignment_tasks()
