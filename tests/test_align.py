@@ -491,6 +491,7 @@ def test_encoder_gradients_are_measured_without_changing_training():
     ("hidden", 0, "hidden"), ("lam", -1.0, "lam"), ("lr", 0.0, "lr"),
     ("max_steps_per_epoch", 0, "max_steps_per_epoch"), ("align_epochs", -1, "align_epochs"),
     ("anchor_weight", -1.0, "anchor_weight"), ("action_anchor_weight", -0.5, "action_anchor_weight"),
+    ("latent_action_dim", 0, "latent_action_dim"),
 ])
 def test_config_validation_names_the_field(field, value, needle):
     with pytest.raises(XRobotError) as err:
@@ -677,6 +678,27 @@ def test_checkpoint_round_trip_is_exact(tmp_path):
         loaded.act(raw, 0, 9)
     with pytest.raises(XRobotError, match="expects states"):
         loaded.act(np.zeros(3), 0, 0)
+
+
+def test_latent_action_dim_sizes_the_policy_output_and_the_decoder_input(tmp_path):
+    """A latent action narrower than the latent state: the policy writes K components, every
+    domain's decoder reads them (with the state under ours-s), and the checkpoint rebuilds it."""
+    domains = tiny_problem(state_dims=(4, 5), action_dims=(2, 3))
+    cfg = tiny_cfg(method="ours-s", latent_action_dim=3)
+    assert (cfg.latent_dim, cfg.latent_action_size, tiny_cfg().latent_action_size) == (8, 3, 8)
+    model, _ = trained_tiny(cfg, domains)
+    z = model.encode(torch.as_tensor(domains[1].states[:5]), 1)
+    az = model.policy(z, 2)
+    assert z.shape == (5, 8) and az.shape == (5, 3)
+    assert model.decode(az, 1, torch.as_tensor(domains[1].states[:5])).shape == (5, 3)
+    path = save_checkpoint(tmp_path / "k3.pt", model, cfg, fit_normalizers(domains))
+    loaded = load_checkpoint(path)
+    assert loaded.config.latent_action_dim == 3
+    assert np.array_equal(loaded.act(domains[0].states[:4], 0, 1),
+                          LoadedPolicy(model, cfg, fit_normalizers(domains)).act(domains[0].states[:4], 0, 1))
+    # the architecture check names the field when a model and a config disagree on it
+    with pytest.raises(XRobotError, match="latent_action_dim"):
+        adapt(model, domains[0], tiny_cfg(method="ours-s", latent_action_dim=4))
 
 
 def test_checkpoint_version_mismatch_and_garbage(tmp_path):
@@ -958,8 +980,11 @@ def test_action_anchor_needs_one_action_size_that_fits_the_latent_action():
         align(model, tiny_problem(), cfg)
     wide = tiny_problem(action_dims=(9, 9))
     with pytest.raises(XRobotError, match=r"9 action-anchor components do not fit in the latent action "
-                                          r"\(latent_dim=8\)"):
+                                          r"\(its size 8\)"):
         align(LatentPolicyModel([4, 5], [9, 9], 4, cfg), wide, cfg)
+    narrow = tiny_cfg(action_anchor_weight=1.0, latent_action_dim=1)  # latent state 8, latent action 1
+    with pytest.raises(XRobotError, match=r"2 action-anchor components do not fit in the latent action \(its size 1\)"):
+        align(LatentPolicyModel([4, 5], [2, 2], 4, narrow), tiny_problem(action_dims=(2, 2)), narrow)
     with pytest.raises(XRobotError, match="9 action-anchor components do not fit"):
         adapt(LatentPolicyModel([4, 5], [9, 9], 4, cfg), wide[0], cfg)
     # targets of one size make actions of different sizes anchorable; of two sizes they do not

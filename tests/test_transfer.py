@@ -113,6 +113,33 @@ def test_align_from_refuses_what_the_alignment_cannot_serve(tiny_run, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+def test_the_source_target_task_joins_the_alignment_of_the_source_robot_only(tiny_run, tmp_path):
+    """--align-on-source-target: the source robot's target-task demos are in the alignment's data
+    (the target robot's are not: it has none), the alignment records it, and --align-from reuses
+    that alignment for its own target task and flag only."""
+    cfg, metrics = tiny_run
+    base = {**cfg.__dict__, "lam": 0.0, "episodes": 1, "video": 0}
+    with pytest.raises(XRobotError, match=r"--align-on-source-target needs --lam 0, got --lam 0.5"):
+        TransferConfig(**{**base, "lam": 0.5, "align_on_source_target": True, "out": str(tmp_path / "x")}).validate()
+    run_cfg = TransferConfig(**{**base, "align_on_source_target": True, "out": str(tmp_path / "cotrained")})
+    m = run_transfer(run_cfg)
+    plain, joined = metrics["phases"]["data"]["samples"], m["phases"]["data"]["samples"]
+    assert joined["src_proxy"] == plain["src_proxy"] + plain["src_target"]
+    assert joined["tgt_proxy"] == plain["tgt_proxy"] and joined["src_target"] == plain["src_target"]
+    from xrobot.align import check_alignment
+
+    _, meta = check_alignment(run_cfg.out, {})
+    assert meta["source_tasks"] == list(range(9)) and meta["proxy_tasks"] == [0, 1, 2, 3, 5, 6, 7, 8]
+    again = TransferConfig(**{**base, "align_on_source_target": True, "align_from": run_cfg.out,
+                              "out": str(tmp_path / "again")}).validate()
+    assert again.source_alignment_tasks == list(range(9))
+    for change, needle in (({"align_on_source_target": False}, r"aligned on the source robot's demos of target task 4"),
+                           ({"align_from": cfg.out}, r"did not align on the target task")):
+        with pytest.raises(XRobotError, match=needle):
+            TransferConfig(**{**base, "align_on_source_target": True, "align_from": run_cfg.out,
+                              "out": str(tmp_path / "y"), **change}).validate()
+
+
 def test_evaluate_from_run_directory_alone(tiny_run, tmp_path):
     import shutil
 

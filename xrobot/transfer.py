@@ -72,6 +72,12 @@ class TransferConfig(TrainingOptions, RunOptions):
     demos) and whether the gripper is closing (+1, else -1). Under joint control, where the
     robots share no command, each decoder learns on its proxy tasks to turn that motion into its
     own joints. Not with --action-anchor-weight (one anchor for the latent action)."""
+    align_on_source_target: bool = False
+    """The source robot's target-task demos join the alignment's behavioural cloning beside both
+    robots' proxy tasks (not in the paper, which aligns on proxy tasks only), so the source robot's
+    encoder, the common policy and its decoder learn the target task together; the target robot
+    still never sees it (zero-shot). Needs --lam 0: the alignment term compares the robots task
+    by task, and the target robot has no demos of this one."""
     workers: int = 1
     """Collection worker processes when demos are missing."""
 
@@ -112,6 +118,10 @@ class TransferConfig(TrainingOptions, RunOptions):
         if self.action_anchor_weight > 0 and self.motion_anchor_weight > 0:
             raise XRobotError(f"--action-anchor-weight {self.action_anchor_weight} and --motion-anchor-weight "
                               f"{self.motion_anchor_weight}: both anchor the latent action; give one of them")
+        if self.align_on_source_target and self.lam != 0:
+            raise XRobotError(f"--align-on-source-target needs --lam 0, got --lam {self.lam:g}: the alignment term "
+                              f"compares the robots task by task and the target robot has no demos of target task "
+                              f"{self.target_task}")
         method.training_config(self, RobotDomain(self))  # its own checks (learning rate, epochs, ...)
         if self.align_from is not None:
             self._adopt_alignment_tasks()
@@ -146,6 +156,16 @@ class TransferConfig(TrainingOptions, RunOptions):
         path, meta = check_alignment(self.align_from, {k: getattr(self, k) for k in ("src", "tgt", "controller",
                                                                                      "method")})
         tasks = meta["proxy_tasks"]
+        source_tasks = meta.get("source_tasks", tasks)
+        if source_tasks != tasks:  # aligned on its source's target task: reusable for that target only
+            aligned_target = next(k for k in source_tasks if k not in tasks)
+            if (self.target_task, self.align_on_source_target) != (aligned_target, True):
+                raise XRobotError(f"--align-from {str(path)!r} aligned on the source robot's demos of target task "
+                                  f"{aligned_target} (--align-on-source-target): reuse it with --target-task "
+                                  f"{aligned_target} --align-on-source-target")
+        elif self.align_on_source_target:
+            raise XRobotError(f"--align-on-source-target: the alignment of {str(path)!r} did not align on the "
+                              f"target task; omit --align-from to align anew")
         if self.proxy_tasks_used is not None and list(self.proxy_tasks_used) != tasks:
             raise XRobotError(f"--proxy-tasks {self.proxy_tasks_used}: the alignment of {str(path)!r} used "
                               f"{tasks} (omit --proxy-tasks with --align-from)")
@@ -161,6 +181,12 @@ class TransferConfig(TrainingOptions, RunOptions):
             return list(self.proxy_tasks_used)
         return [k for k in range(NUM_TASKS) if k != self.target_task]
 
+    @property
+    def source_alignment_tasks(self) -> list[int]:
+        """The source robot's tasks in the alignment: the proxy tasks, and with
+        ``align_on_source_target`` the target task."""
+        return sorted(self.proxy_tasks + ([self.target_task] if self.align_on_source_target else []))
+
     def align_config(self):
         """The method's training config of the run (``AlignConfig``, or ``GamaConfig`` for ``gama``)."""
         from xrobot.methods import get_method
@@ -172,7 +198,7 @@ class RobotDomain(Domain):
     """Two robosuite robots lifting a block at one of nine positions (:mod:`xrobot.envs`)."""
 
     config_key = "transfer"
-    method_options = ("anchor_weight", "action_anchor_weight", "motion_anchor_weight")
+    method_options = ("anchor_weight", "action_anchor_weight", "motion_anchor_weight", "align_on_source_target")
 
     @property
     def num_tasks(self) -> int:
@@ -180,8 +206,11 @@ class RobotDomain(Domain):
 
     def alignment_key(self) -> dict:
         c = self.cfg
-        return {"src": c.src, "tgt": c.tgt, "controller": c.controller, "method": c.method,
-                "proxy_tasks": c.proxy_tasks, "demos": c.demos, "seed": c.seed}
+        key = {"src": c.src, "tgt": c.tgt, "controller": c.controller, "method": c.method,
+               "proxy_tasks": c.proxy_tasks, "demos": c.demos, "seed": c.seed}
+        if c.align_on_source_target:  # absent otherwise: earlier alignments' keys stay as they were
+            key["source_tasks"] = c.source_alignment_tasks
+        return key
 
     def alignment_meta(self, layouts: dict) -> dict:
         return {**self.alignment_key(), "state_layouts": self._layouts_json(layouts)}
@@ -299,7 +328,7 @@ def _load_domains(cfg: TransferConfig, paths: dict[str, Path]):
             raise XRobotError(f"demo file for {robot} holds {arr.robot}/{arr.controller} demos")
     if cfg.target_task not in set(src.tasks.tolist()):
         raise XRobotError(f"{paths[cfg.src]} has no demos of target task {cfg.target_task}")
-    src_proxy, src_target = src.select_tasks(cfg.proxy_tasks), src.select_tasks([cfg.target_task])
+    src_proxy, src_target = src.select_tasks(cfg.source_alignment_tasks), src.select_tasks([cfg.target_task])
     anchor = _shared_anchor(src_proxy, tgt) if cfg.anchor_weight > 0 else (lambda a: None)
     motion = _shared_motion(src_proxy, tgt) if cfg.motion_anchor_weight > 0 else (lambda a: None)
     as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts, anchor(a), motion(a))

@@ -22,7 +22,7 @@ DEVICES = ("auto", "cpu", "cuda")
 PRESETS = ("paper", "maze-d", "maze-mr")
 #: Fields that shape the networks: a model and the config it is trained and saved with must agree.
 ARCHITECTURE_FIELDS = ("method", "hidden", "enc_layers", "policy_layers", "dec_layers",
-                       "latent_dim", "activation", "tanh_components", "disc_hidden", "disc_layers",
+                       "latent_dim", "latent_action_dim", "activation", "tanh_components", "disc_hidden", "disc_layers",
                        "task_conditioned_disc")
 
 
@@ -55,7 +55,13 @@ class AlignConfig:
     """Hidden layers of the action decoder psi^-1 (the first one is per-domain)."""
 
     latent_dim: int = 256
-    """Size of the latent state z and of the latent action a_z."""
+    """Size of the latent state z, and of the latent action a_z unless ``latent_action_dim`` is set."""
+
+    latent_action_dim: int | None = None
+    """Size of the latent action a_z, the common policy's output and the decoder's input (None: the
+    latent state's size). A small one is a bottleneck: the decoder cannot read the task out of a
+    wide latent action and must decode a compact command, such as the one a latent-action anchor
+    writes into its first components."""
 
     activation: str = "relu"
     """Hidden-layer non-linearity: ``"relu"`` (Maze2D) or ``"mish"`` (Maze-D, Maze-MR)."""
@@ -169,6 +175,11 @@ class AlignConfig:
             raise bad_choice("preset", name, PRESETS)
         return cls.from_dict({**cls._PRESETS[name], **overrides})
 
+    @property
+    def latent_action_size(self) -> int:
+        """The latent action's size: ``latent_action_dim``, or ``latent_dim`` when that is None."""
+        return self.latent_dim if self.latent_action_dim is None else self.latent_action_dim
+
     def validate(self) -> "AlignConfig":
         """Raise :class:`XRobotError` naming the first bad field; return ``self`` when all are valid."""
         for name, value, choices in (("method", self.method, METHODS),
@@ -184,6 +195,10 @@ class AlignConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise XRobotError(f"{name} must be a positive integer, got {value!r}")
+        if self.latent_action_dim is not None and (not isinstance(self.latent_action_dim, int)
+                                                   or isinstance(self.latent_action_dim, bool)
+                                                   or self.latent_action_dim < 1):
+            raise XRobotError(f"latent_action_dim must be a positive integer or None, got {self.latent_action_dim!r}")
         for name in ("align_epochs", "adapt_epochs"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:

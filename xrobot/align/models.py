@@ -86,7 +86,7 @@ class CommonPolicy(nn.Module):
         self.net = nn.Sequential(nn.Linear(cfg.latent_dim + num_tasks, cfg.hidden),
                                  _activation(cfg.activation),
                                  *_hidden_stack(cfg.hidden, cfg.policy_layers - 1, cfg.activation),
-                                 nn.Linear(cfg.hidden, cfg.latent_dim),
+                                 nn.Linear(cfg.hidden, cfg.latent_action_size),
                                  *([nn.Tanh()] if cfg.tanh_components else []))
 
     def forward(self, z: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
@@ -103,7 +103,7 @@ class ActionDecoder(nn.Module):
                  with_state: bool):
         super().__init__()
         self.with_state = with_state
-        in_dims = [cfg.latent_dim + (s if with_state else 0) for s in state_dims]
+        in_dims = [cfg.latent_action_size + (s if with_state else 0) for s in state_dims]
         self.inputs = nn.ModuleList(nn.Linear(i, cfg.hidden) for i in in_dims)
         self.trunk = nn.Sequential(_activation(cfg.activation),
                                    *_hidden_stack(cfg.hidden, cfg.dec_layers - 1, cfg.activation))

@@ -106,9 +106,9 @@ def _check_action_anchor(model: LatentPolicyModel, domains: list[DomainData], cf
                           f"one size in every domain (the same command, or action_anchors); got sizes per domain "
                           f"{sizes}")
     k = next(iter(sizes.values()))
-    if k > model.cfg.latent_dim:
-        raise XRobotError(f"{k} action-anchor components do not fit in the latent action (latent_dim="
-                          f"{model.cfg.latent_dim})")
+    if k > model.cfg.latent_action_size:
+        raise XRobotError(f"{k} action-anchor components do not fit in the latent action (its size "
+                          f"{model.cfg.latent_action_size})")
     return k
 
 

@@ -13,7 +13,8 @@ __all__ = ["Method", "Trained", "METHOD_RUN_OPTIONS", "budget_overrides"]
 
 #: Run options (beside :data:`~xrobot.pipeline.options.TRAINING_OPTIONS`) that only some methods
 #: serve; a domain adds its own through ``Domain.method_options``.
-METHOD_RUN_OPTIONS = ("align_from", "anchor_weight", "action_anchor_weight", "motion_anchor_weight")
+METHOD_RUN_OPTIONS = ("align_from", "anchor_weight", "action_anchor_weight", "motion_anchor_weight",
+                      "align_on_source_target")
 
 
 @dataclass

@@ -20,7 +20,7 @@ class LatentMethod(Method):
 
     names = ("ours", "ours-s")
     accepts = frozenset(TRAINING_OPTIONS) | {"align_from", "anchor_weight", "action_anchor_weight",
-                                             "motion_anchor_weight",
+                                             "motion_anchor_weight", "align_on_source_target",
                                              "compare_no_adv", "proxy_check_episodes", "proxy_check_goals"}
     checkpoint_kind = "xrobot.align.checkpoint"
     resumable = True
@@ -41,6 +41,8 @@ class LatentMethod(Method):
                        min_steps_per_epoch=cfg.min_steps_per_epoch)
         if cfg.tanh_latents:  # the preset's choice otherwise (Maze-D/MR's are bounded already)
             options["tanh_components"] = True
+        if getattr(cfg, "latent_action_dim", None) is not None:
+            options["latent_action_dim"] = cfg.latent_action_dim
         options.update(budget_overrides(cfg))
         options.update(overrides)
         return AlignConfig.preset(cfg.preset or domain.default_preset, **options).validate()

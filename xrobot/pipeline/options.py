@@ -65,6 +65,10 @@ class TrainingOptions:
     """Samples per gradient step (default: the preset's; GAMA's own for ``gama``)."""
     width: int | None = None
     """Hidden width and latent size of the networks (default: the preset's)."""
+    latent_action_dim: int | None = option(None, metavar="K")
+    """Size of the latent action, the common policy's output (default: the latent size). A small
+    one (such as 4, a latent-action anchor's size) keeps the decoder from reading the task out of a
+    wide latent action."""
 
 
 #: The fields of :class:`TrainingOptions`: what a method may accept or refuse.

@@ -25,7 +25,8 @@ __all__ = ["Recipe", "apply_recipe", "OBJECTIVE_OPTIONS"]
 
 #: A recipe's values that belong to its method's objective: dropped when another method is chosen.
 OBJECTIVE_OPTIONS = ("method", "lam", "align_loss", "adv_form", "bc_reduction", "disc_grad_penalty", "use_bc",
-                     "task_conditioned_disc", "anchor_weight", "action_anchor_weight", "motion_anchor_weight")
+                     "task_conditioned_disc", "anchor_weight", "action_anchor_weight", "motion_anchor_weight",
+                     "align_on_source_target")
 
 
 @dataclass(frozen=True)
