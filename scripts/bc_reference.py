@@ -23,10 +23,25 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def _task_list(spec: str) -> list[int]:
+    """``"0-8"``, ``"0,4,8"`` or ``"0-2,7"`` as sorted unique ints (robot tasks or maze goals)."""
+    out: set[int] = set()
+    for part in spec.split(","):
+        lo, _, hi = part.strip().partition("-")
+        try:
+            out.update(range(int(lo), int(hi or lo) + 1))
+        except ValueError:
+            print(f"bc_reference.py: error: bad --train-tasks {spec!r}; use ids as '0-8', '0,4,8' or '0-2,7'",
+                  file=sys.stderr)
+            raise SystemExit(2) from None
+    return sorted(out)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--maze", default=None, help="maze mode: umaze or medium (data from --data-dir, "
                    "default data/maze)")
     p.add_argument("--task", type=int, default=4, help="the task (goal) evaluated")
-    p.add_argument("--train-tasks", default=None, help="comma-separated tasks trained on "
+    p.add_argument("--train-tasks", default=None, help="tasks trained on, e.g. 0-8 or 0,4,8 "
                    "(default: --task only)")
     p.add_argument("--demos", type=int, default=None, help="demos per task (default: robot 150, "
                    "maze all in the file)")
@@ -61,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     from xrobot.data.dataset import load_demo_arrays
 
     torch.set_num_threads(a.threads)
-    train_tasks = [a.task] if a.train_tasks is None else [int(k) for k in a.train_tasks.split(",")]
+    train_tasks = [a.task] if a.train_tasks is None else _task_list(a.train_tasks)
     if a.maze is not None:
         from maze.collect import default_demo_path
         from maze.envs import num_tasks
