@@ -8,8 +8,8 @@
     action anchor is refused there), and there the best measured configuration is the GAMA
     baseline, whose source policy is a plain MLP on the raw state and imitates the Sawyer's joint
     motions better than the latent method's encoder-policy-decoder stack, with or without the
-    state and grip-site motion anchors (``scripts/RESULTS.md``, "Joint-position control at 100
-    demos").
+    state and grip-site motion anchors, a narrow latent action or the source's target task in the
+    alignment (``scripts/RESULTS.md``, "Joint-position control at 100 demos").
 ``none``
     No bundle: the options given and, for the rest, the config's field defaults (the commands
     written before recipes existed run as they did with ``--recipe none``).
