@@ -5,11 +5,11 @@
     method without the adversarial term, its latent state's first components anchored to the
     gripper's world position and its latent action's first components to the robot's own command,
     which both robots share under OSC control. Joint-position control has no shared command (the
-    action anchor is refused there), and there the best measured configuration is the GAMA
-    baseline, whose source policy is a plain MLP on the raw state and imitates the Sawyer's joint
-    motions better than the latent method's encoder-policy-decoder stack, with or without the
-    state and grip-site motion anchors, a narrow latent action or the source's target task in the
-    alignment (``scripts/RESULTS.md``, "Joint-position control at 100 demos").
+    action anchor is refused there); there the best measured configuration is the paper's
+    ``ours-s`` with the MMD alignment term (lambda 0.5) at 100 demos per task, chosen on task 4
+    over GAMA, the paper's method without the term, the state and grip-site motion anchors, a
+    narrow latent action and the source's target task in the alignment (``scripts/RESULTS.md``,
+    "Joint-position control at 100 demos").
 ``none``
     No bundle: the options given and, for the rest, the config's field defaults (the commands
     written before recipes existed run as they did with ``--recipe none``).
@@ -35,10 +35,11 @@ DEFAULT_RECIPE = "default"
 
 
 def _default(selection: Any) -> dict[str, Any]:
-    budget = {"demos": 300, "align_epochs": 25}
     if selection.controller == "osc":
-        return {"method": "ours", "lam": 0.0, "anchor_weight": 1.0, "action_anchor_weight": 1.0, **budget}
-    return {"method": "gama", **budget}
+        return {"method": "ours", "lam": 0.0, "anchor_weight": 1.0, "action_anchor_weight": 1.0,
+                "demos": 300, "align_epochs": 25}
+    # joint control: the configuration and the scale it was chosen at (the 100-demos protocol)
+    return {"method": "ours-s", "lam": 0.5, "align_loss": "mmd", "demos": 100, "align_epochs": 25}
 
 
 def _paper(selection: Any) -> dict[str, Any]:
