@@ -97,3 +97,75 @@ def test_every_registered_table_plans_under_every_protocol(tmp_path):
         for protocol in ("paper", "cpu", "quick"):
             run = plan_table(table, protocol, seeds=[0], targets=None, out=tmp_path / name / protocol, device="cpu")
             assert run.cells and all(c.state == "new" for c in run.cells), (name, protocol)
+
+
+SLOW_FAMILY = '''
+import os, pathlib, time
+from xrobot.table.spec import Family, register_family
+
+class Slow(Family):
+    """Each cell writes its pid, waits for the table to interrupt it, and records that it was."""
+    name = "test-slow"
+    module = __name__
+
+    def run(self, cfg):
+        marks = pathlib.Path(cfg)
+        (marks / f"started-{os.getpid()}").touch()
+        try:
+            time.sleep(120)
+        except KeyboardInterrupt:
+            (marks / f"interrupted-{os.getpid()}").touch()
+            raise
+        return {"success_rate": 1.0}
+
+register_family(Slow())
+'''
+
+DRIVER = '''
+import signal, sys
+from types import SimpleNamespace
+sys.path.insert(0, sys.argv[1])
+import slow_family
+from xrobot.cli import _terminate_as_interrupt
+from xrobot.table.run import _run_local
+from xrobot.table.spec import Variant
+
+if __name__ == "__main__":  # the spawned workers import this file again
+    signal.signal(signal.SIGTERM, _terminate_as_interrupt)  # as `xrobot table` does
+    cells = [SimpleNamespace(config=sys.argv[1], row_label="", variant=Variant(f"v{i}", {}), seed=0, target=i,
+                             metrics=None, error=None) for i in range(3)]
+    try:
+        _run_local(SimpleNamespace(family=slow_family.Slow()), cells, 2, None)
+    except KeyboardInterrupt:
+        sys.exit(130)
+'''
+
+
+def test_a_killed_local_table_interrupts_its_running_cells_and_starts_no_more(tmp_path):
+    """`kill` on a table (SIGTERM: what a scheduler or a timeout sends, which reaches only the
+    table's own process) must stop the cells running in its workers, each the way Ctrl-C stops a
+    run, and leave no worker running on."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "slow_family.py").write_text(SLOW_FAMILY)
+    (tmp_path / "driver.py").write_text(DRIVER)
+    table = subprocess.Popen([sys.executable, str(tmp_path / "driver.py"), str(tmp_path)])
+    deadline = time.time() + 120
+    while len(list(tmp_path.glob("started-*"))) < 2 and time.time() < deadline and table.poll() is None:
+        time.sleep(0.2)
+    started = sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("started-*"))
+    assert len(started) == 2, "two cells at a time should have started"
+    table.terminate()
+    assert table.wait(timeout=90) == 130
+    interrupted = sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("interrupted-*"))
+    assert interrupted == started  # each running cell saw the interruption
+    assert len(list(tmp_path.glob("started-*"))) == 2  # the third cell never started
+    for pid in started:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            continue
+        raise AssertionError(f"worker {pid} outlived its table")

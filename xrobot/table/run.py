@@ -131,7 +131,7 @@ def run_table(run: TableRun, backend: str = "local", jobs: int = 1, address: str
 
 
 def _cell_job(family: str, module: str, cfg) -> dict:
-    """One cell in a worker (a process of the pool, or a Ray task): one torch thread, the
+    """One cell in a worker (a process of its own, or a Ray task): one torch thread, the
     family's run of the pipeline."""
     import os
 
@@ -151,20 +151,82 @@ def _report(i: int, n: int, cell: Cell, start: float) -> None:
         print(f"{what}: {cell.metrics['success_rate']:.2f} ({time.time() - start:.0f} s)", file=sys.stderr, flush=True)
 
 
-def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None) -> None:
-    import concurrent.futures as cf
-    import multiprocessing as mp
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
 
-    start = time.time()
-    with cf.ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(_cell_job, run.family.name, run.family.module, c.config): c for c in todo}
-        for i, fut in enumerate(cf.as_completed(futures), 1):
-            cell = futures[fut]
-            try:
-                cell.metrics = fut.result()
-            except Exception as e:  # one failed cell must not lose the others
-                cell.error = f"{type(e).__name__}: {e}"
-            _report(i, len(todo), cell, start)
+
+def _cell_process(conn, family: str, module: str, cfg) -> None:
+    """A local cell's process: runs the cell and sends back ``(outcome, value)``. It stops when
+    the table tells it to, once: it ignores SIGINT (a terminal's Ctrl-C reaches every process of
+    the group, and a second one would cut short the cell's own clean stop) and takes the table's
+    SIGTERM as Ctrl-C, so its run saves what it has and stops as an interrupted ``xrobot
+    transfer`` does."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        conn.send(("done", _cell_job(family, module, cfg)))
+    except KeyboardInterrupt:
+        conn.send(("interrupted", None))
+    except Exception as e:  # reported as the cell's failure; the other cells go on
+        conn.send(("failed", f"{type(e).__name__}: {e}"))
+    finally:
+        conn.close()
+
+
+#: How long interrupted cells have to save their state before their processes are killed.
+STOP_GRACE_S = 60.0
+
+
+def _stop_cells(processes: list) -> None:
+    """Interrupt the running cells (SIGTERM, then SIGKILL after :data:`STOP_GRACE_S`), so an
+    interrupted table leaves no cell running on after it."""
+    for proc in processes:
+        if proc.is_alive():
+            proc.terminate()
+    deadline = time.time() + STOP_GRACE_S
+    for proc in processes:
+        proc.join(max(0.0, deadline - time.time()))
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+
+
+def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None) -> None:
+    """Each cell in a spawned process of its own, ``jobs`` at a time. The table owns its cells'
+    processes: interrupted (Ctrl-C, or `kill`, which the CLI raises as Ctrl-C) it interrupts the
+    running cells, waits for them to save, and starts no more."""
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    ctx = mp.get_context("spawn")
+    start, waiting, running, finished = time.time(), list(todo), {}, 0
+    try:
+        while waiting or running:
+            while waiting and len(running) < jobs:
+                cell = waiting.pop(0)
+                receive, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_cell_process, args=(send, run.family.name, run.family.module, cell.config))
+                proc.start()
+                send.close()  # the child holds the only writer: its exit reads as EOF here
+                running[receive] = (proc, cell)
+            for receive in wait(list(running)):
+                proc, cell = running.pop(receive)
+                try:
+                    outcome, value = receive.recv()
+                except EOFError:
+                    outcome, value = "failed", "its process ended without a result"
+                proc.join()
+                if outcome == "done":
+                    cell.metrics = value
+                else:
+                    cell.error = value if outcome == "failed" else "interrupted"
+                finished += 1
+                _report(finished, len(todo), cell, start)
+    except BaseException:
+        _stop_cells([proc for proc, _ in running.values()])
+        raise
 
 
 def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None) -> None:
@@ -187,14 +249,19 @@ def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None) ->
         refs = {remote.options(num_cpus=1, num_gpus=gpus(c)).remote(run.family.name, run.family.module, c.config): c
                 for c in todo}
         pending, i = list(refs), 0
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            cell, i = refs[done[0]], i + 1
-            try:
-                cell.metrics = ray.get(done[0])
-            except Exception as e:
-                cell.error = f"{type(e).__name__}: {e}"
-            _report(i, len(todo), cell, start)
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                cell, i = refs[done[0]], i + 1
+                try:
+                    cell.metrics = ray.get(done[0])
+                except Exception as e:
+                    cell.error = f"{type(e).__name__}: {e}"
+                _report(i, len(todo), cell, start)
+        except BaseException:  # on a cluster the tasks outlive this driver unless cancelled
+            for ref in pending:
+                ray.cancel(ref)  # a running task gets KeyboardInterrupt and saves its state
+            raise
     finally:
         if started_here:
             ray.shutdown()
