@@ -89,3 +89,26 @@ def test_maze_quick_resolves_under_every_rows_default_recipe(monkeypatch):
     assert all(c.max_steps_per_epoch == 100 and c.min_steps_per_epoch is None and c.recipe == "default"
                for c in seen)
     assert seen[3].expert_noise == 0.3 and seen[2].width == 256
+
+
+def test_a_sigterm_that_lands_in_a_finalizer_still_stops_the_command():
+    """Python drops an exception raised inside ``__del__`` or a weakref callback; `kill` must not
+    be lost when its signal arrives there (a collection once ran to its end after one did)."""
+    import signal
+    import time
+
+    import pytest
+
+    from xrobot.interrupt import terminate_as_interrupt
+
+    class SignalledWhileCollected:
+        def __del__(self):
+            signal.raise_signal(signal.SIGTERM)
+
+    before = signal.signal(signal.SIGTERM, terminate_as_interrupt)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            SignalledWhileCollected()  # collected at once: the signal arrives in its __del__
+            time.sleep(5)  # the stop lands here, after the finalizer
+    finally:
+        signal.signal(signal.SIGTERM, before)

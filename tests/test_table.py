@@ -126,12 +126,12 @@ import signal, sys
 from types import SimpleNamespace
 sys.path.insert(0, sys.argv[1])
 import slow_family
-from xrobot.cli import _terminate_as_interrupt
+from xrobot.interrupt import terminate_as_interrupt
 from xrobot.table.run import _run_local
 from xrobot.table.spec import Variant
 
 if __name__ == "__main__":  # the spawned workers import this file again
-    signal.signal(signal.SIGTERM, _terminate_as_interrupt)  # as `xrobot table` does
+    signal.signal(signal.SIGTERM, terminate_as_interrupt)  # as `xrobot table` does
     cells = [SimpleNamespace(config=sys.argv[1], row_label="", variant=Variant(f"v{i}", {}), seed=0, target=i,
                              metrics=None, error=None) for i in range(3)]
     try:

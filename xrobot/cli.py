@@ -8,6 +8,7 @@ import signal
 import sys
 
 from xrobot.errors import XRobotError
+from xrobot.interrupt import terminate_as_interrupt
 
 __all__ = ["main", "build_parser", "CommandParser"]
 
@@ -226,15 +227,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _terminate_as_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def main(argv: list[str] | None = None) -> int:
     _setup_runtime()
     # `kill` (SIGTERM) stops as cleanly as Ctrl-C: the current demo or epoch is abandoned, all
     # complete work is kept and the run says it is incomplete.
-    signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    signal.signal(signal.SIGTERM, terminate_as_interrupt)
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -151,10 +151,6 @@ def _report(i: int, n: int, cell: Cell, start: float) -> None:
         print(f"{what}: {cell.metrics['success_rate']:.2f} ({time.time() - start:.0f} s)", file=sys.stderr, flush=True)
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def _cell_process(conn, family: str, module: str, cfg) -> None:
     """A local cell's process: runs the cell and sends back ``(outcome, value)``. It stops when
     the table tells it to, once: it ignores SIGINT (a terminal's Ctrl-C reaches every process of
@@ -163,8 +159,10 @@ def _cell_process(conn, family: str, module: str, cfg) -> None:
     transfer`` does."""
     import signal
 
+    from xrobot.interrupt import terminate_as_interrupt
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    signal.signal(signal.SIGTERM, terminate_as_interrupt)
     try:
         conn.send(("done", _cell_job(family, module, cfg)))
     except KeyboardInterrupt:
