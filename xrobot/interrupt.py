@@ -30,6 +30,8 @@ def terminate_as_interrupt(signum, frame) -> None:
         # again from another thread a moment later, once the finalizer has returned
         import threading
 
-        threading.Timer(0.05, os.kill, (os.getpid(), signum)).start()
+        resend = threading.Timer(0.05, os.kill, (os.getpid(), signum))
+        resend.daemon = True  # a program that ends first is not signalled at its exit
+        resend.start()
         return
     raise KeyboardInterrupt
