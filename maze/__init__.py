@@ -1,6 +1,6 @@
 """The paper's D4RL maze experiments (Maze2D-O, Maze2D-OA, Maze-D) on gymnasium-robotics PointMaze.
 
-Reuses the shared code: ``xrobot.data`` (HDF5 layout), ``xrobot.align`` (the method),
+Reuses the shared code: ``xrobot.data`` (HDF5 layout), ``xrobot.methods.latent`` (the method),
 ``xrobot.report`` / ``xrobot.video`` (run reports). Modules:
 
     settings   domains (agent, dynamics, obs/action transforms), settings O / OA / D (+ MR slot), mazes

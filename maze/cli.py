@@ -1,4 +1,5 @@
-"""``xrobot maze ...``: the maze experiments' commands; ``xrobot.cli`` calls :func:`add_maze_commands`.
+"""``xrobot maze ...``: the maze experiments' commands. :func:`add_commands` is this domain's entry
+point (``xrobot.domains`` in ``pyproject.toml``); importing this module registers the maze tables.
 
     xrobot maze collect  --setting OA --maze medium [--scale small | --episodes N] [--goals all]
     xrobot maze transfer --setting OA --maze medium --method ours --target-goal 25 --seed 0
@@ -14,7 +15,15 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_maze_commands", "main", "QUICK"]
+import maze.tables  # noqa: F401  (the domain's tables register on import)
+
+__all__ = ["add_commands", "add_maze_commands", "main", "QUICK"]
+
+
+def add_commands(subparsers) -> None:
+    """Add ``xrobot maze ...`` to the ``xrobot`` sub-command parsers (this domain's entry point)."""
+    add_maze_commands(subparsers)
+
 
 #: ``--quick``: a first run in about a minute on a laptop CPU.
 #: (no floor on the steps: the default recipe's 500 would exceed the cap)

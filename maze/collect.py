@@ -49,7 +49,7 @@ from maze.settings import VELOCITY_SCALE, get_domain, get_maze, get_setting
 from xrobot import __version__
 from xrobot.data import schema as S
 from xrobot.data.hdf5 import DemoFile, DemoWriter, Episode, TaskStats
-from xrobot.envs.layout import StateLayout
+from xrobot.data.layout import StateLayout
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["SCALES", "DEFAULT_ACTION_NOISE", "default_action_noise", "demos_per_goal", "MazeCollectConfig",

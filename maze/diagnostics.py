@@ -30,7 +30,7 @@ import numpy as np
 from maze.collect import default_demo_path
 from maze.settings import SOURCE, TARGET, available_settings, get_setting
 from xrobot.errors import XRobotError
-from xrobot.evaluate.diagnose import fit_latent_probe
+from xrobot.core.probe import fit_latent_probe
 from xrobot.report import RunDir
 
 __all__ = ["alignment_score", "action_transfer", "latent_picture", "diagnose_maze_run"]
@@ -87,7 +87,7 @@ def alignment_score(model, normalizers, setting: str, source_states: np.ndarray,
 
 def action_transfer(model, normalizers, setting: str, source_states: np.ndarray,
                     source_actions: np.ndarray, task: int) -> dict:
-    """Action errors of an adapted :class:`xrobot.align.LatentPolicyModel` on ``task`` (see the
+    """Action errors of an adapted :class:`xrobot.methods.latent.LatentPolicyModel` on ``task`` (see the
     module docstring); all MSEs in the env's action units ([-1, 1] per component).
 
     Returns ``source_action_mse`` (source domain, its own expert actions), ``zero_shot_action_mse``
@@ -164,7 +164,7 @@ def diagnose_maze_run(run_dir: str | os.PathLike, write: bool = True) -> dict:
     source's target-goal demos it was adapted on); written to ``action_transfer.json`` there."""
     from xrobot.data.dataset import load_demo_arrays
     from xrobot.methods import policy_from_run
-    from xrobot.methods.latent import LatentMethod
+    from xrobot.methods.latent.method_latent import LatentMethod
 
     run = RunDir(run_dir)
     policy = policy_from_run(run.path)

@@ -196,8 +196,8 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
     its target goal) from the run directory alone. ``aligned``: the model as alignment left it
     (``aligned.pt``, before adaptation) instead, e.g. on a proxy goal, to see whether the
     alignment learnt it (the run's proxy check, on any goal and as many episodes as wanted)."""
-    from xrobot.align import load_checkpoint
-    from xrobot.align.runtime import torch_threads
+    from xrobot.methods.latent import load_checkpoint
+    from xrobot.core.runtime import torch_threads
     from xrobot.methods import policy_from_run
     from xrobot.pipeline import check_evaluation_options
 

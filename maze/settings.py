@@ -217,7 +217,7 @@ class Setting:
     source: str
     target: str
     preset: str
-    """``xrobot.align.AlignConfig`` preset (App. C.3): Maze2D uses ``paper``, Maze-D ``maze-d``,
+    """``xrobot.methods.latent.AlignConfig`` preset (App. C.3): Maze2D uses ``paper``, Maze-D ``maze-d``,
     Maze-MR ``maze-mr``."""
     correspondence: bool
     """Whether a ground-truth state correspondence exists (O, OA), so Table 1's score is defined."""

@@ -5,7 +5,7 @@ The run directory has the robot case's shape (:class:`xrobot.report.RunDir`)::
 
     config.json      the resolved MazeTransferConfig and AlignConfig
     status.json      "running" / "complete" / "interrupted" / "failed", with the phases done
-    checkpoint.pt    self-contained (xrobot.align.save_checkpoint): weights, configs, normalisers,
+    checkpoint.pt    self-contained (xrobot.methods.latent.save_checkpoint): weights, configs, normalisers,
                      and meta (setting, maze, domains, target goal, layouts, env_args)
     aligned.pt       the model as alignment left it (ours / ours-s), for ``--align-from``
     align_state.pt   while aligning: the training state after the last epoch (removed once aligned.pt
@@ -44,7 +44,8 @@ from maze.experts import default_walker
 from maze.settings import SOURCE, TARGET, get_maze, get_setting
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.options import option
-from xrobot.pipeline import Domain, DomainArrays, RunOptions, TrainingOptions, check_run_options, run_name, run_pipeline
+from xrobot.pipeline import (Domain, DomainArrays, RunOptions, TrainingOptions, check_run_options, run_name,
+                             run_pipeline)
 from xrobot.pipeline.summary import method_label, recipe_rows, summary_text as _rows_text, training_rows
 from xrobot.report import outcome_text
 
@@ -86,7 +87,7 @@ class MazeTransferConfig(TrainingOptions, RunOptions):
     # the maze's own defaults of shared options
     method: str = "ours"
     preset: str | None = None
-    """Model and optimiser preset of :meth:`xrobot.align.AlignConfig.preset` (default: the
+    """Model and optimiser preset of :meth:`xrobot.methods.latent.AlignConfig.preset` (default: the
     setting's, paper for O / OA and maze-d for D)."""
     demos: int | None = None
     """Demos per goal per domain used (and collected when missing); default from ``--scale``."""
@@ -133,7 +134,7 @@ class MazeTransferConfig(TrainingOptions, RunOptions):
             raise bad_choice("embedding", self.embedding, ("tsne", "pca"))
         method.training_config(self, MazeDomain(self))  # its own checks (learning rate, epochs, ...)
         if self.align_from is not None:
-            from xrobot.align import check_alignment
+            from xrobot.methods.latent import check_alignment
 
             check_alignment(self.align_from, MazeDomain(self).alignment_key())
         if self.out is None:
@@ -221,7 +222,7 @@ class MazeDomain(Domain):
 
     def after_alignment(self, training, model) -> None:
         """The proxy check: the aligned model on a few proxy goals in both domains."""
-        from xrobot.align import LoadedPolicy
+        from xrobot.core.checkpoint import LoadedPolicy
 
         c, s = self.cfg, self.setting
         if not c.proxy_check_episodes:
@@ -262,9 +263,9 @@ class MazeDomain(Domain):
 
     def analyse(self, training, model) -> None:
         """The lam = 0 twin, the alignment score (Table 1) and the latent picture (Fig. 4 / 7)."""
-        from xrobot.align import LatentPolicyModel, align
-        from xrobot.align.runtime import seed_everything
-        from xrobot.methods.latent import LatentMethod
+        from xrobot.methods.latent import LatentPolicyModel, align
+        from xrobot.core.runtime import seed_everything
+        from xrobot.methods.latent.method_latent import LatentMethod
 
         c, s, m = self.cfg, self.setting, training.metrics
         latent = isinstance(training.method, LatentMethod)
@@ -345,7 +346,7 @@ def _ensure_demos(cfg: MazeTransferConfig) -> dict[str, Path]:
 
 
 def _load_domains(cfg: MazeTransferConfig, paths: dict[str, Path]):
-    from xrobot.align import DomainData
+    from xrobot.core.data import DomainData
     from xrobot.data.dataset import load_demo_arrays
 
     s = get_setting(cfg.setting)

@@ -2,7 +2,7 @@
 """Plain behavioural cloning on one robot's (or maze domain's) demos, evaluated on that robot: the
 reference that tells whether a transfer is limited by imitation or by alignment.
 
-The network is the method's (``xrobot.align.LatentPolicyModel`` with one domain: encoder, common
+The network is the method's (``xrobot.methods.latent.LatentPolicyModel`` with one domain: encoder, common
 policy and decoder, ``ours-s`` by default) trained with lambda = 0 on the chosen tasks only -- the
 best the method's architecture does when there is nothing to transfer. Compare its success with
 ``xrobot transfer``'s "success on the source robot" (``--source-episodes``), which is the same
@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--demos", type=int, default=None, help="demos per task (default: robot 150, "
                    "maze all in the file)")
     p.add_argument("--method", default="ours-s", help="architecture: ours or ours-s")
-    p.add_argument("--preset", default="paper", help="xrobot.align preset: paper, maze-d, maze-mr")
+    p.add_argument("--preset", default="paper", help="xrobot.methods.latent preset: paper, maze-d, maze-mr")
     p.add_argument("--width", type=int, default=None, help="hidden width and latent size "
                    "(default: the preset's)")
     p.add_argument("--batch-size", type=int, default=256)
@@ -72,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
     import torch
 
-    from xrobot.align import AlignConfig, DomainData, LatentPolicyModel, align, fit_normalizers
+    from xrobot.methods.latent import AlignConfig, LatentPolicyModel, align
+    from xrobot.core.data import DomainData, fit_normalizers
     from xrobot.data.dataset import load_demo_arrays
 
     torch.set_num_threads(a.threads)
@@ -84,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         path = default_demo_path(a.maze, a.robot, a.data_dir or "data/maze")
         n_tasks = num_tasks(a.maze)
     else:
-        from xrobot.envs.tasks import NUM_TASKS
+        from xrobot.arm.envs.tasks import NUM_TASKS
 
         path = Path(a.data_dir or "data") / f"{a.robot}_{a.controller}.hdf5"
         n_tasks = NUM_TASKS
@@ -119,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
         success, unstable = res["success_rate"], 0
         extra = {"maze": a.maze, "mean_length": res["mean_length"]}
     else:
-        from xrobot.envs.lift import EnvSpec
-        from xrobot.evaluate import EvalConfig, evaluate_policy
+        from xrobot.arm.envs.spec import EnvSpec
+        from xrobot.arm.evaluate import EvalConfig, evaluate_policy
 
         spec = EnvSpec(robot=a.robot, controller=a.controller, task_id=a.task).validate()
         res = evaluate_policy(act, spec, arr.layout, EvalConfig(episodes=a.episodes, seed=a.seed, video=0,

@@ -6,7 +6,7 @@ In one process, for one robot and controller:
 1. builds the environment and runs one expert episode (timed separately: the first episode pays
    for numba's compilation or cache loading, up to ~30 s on a cold cache);
 2. runs ``--episodes`` more expert episodes, tasks 0-8 in turn, with
-   :func:`xrobot.demos.collect.run_episode` exactly as a collection worker does (no rendering);
+   :func:`xrobot.arm.collect.run_episode` exactly as a collection worker does (no rendering);
    the time spent in the expert's ``act`` (IK), in ``env.step`` and in ``env.reset`` is measured on
    the side;
 3. right after each episode, runs raw ``mujoco.mj_step`` on the same compiled model with a copy of
@@ -108,9 +108,9 @@ def main(argv: list[str] | None = None) -> int:
         atexit.register(shutil.rmtree, cache, ignore_errors=True)
         os.environ["NUMBA_CACHE_DIR"] = cache
     t_import = time.perf_counter()
-    import xrobot.demos.expert as expert_mod
-    from xrobot.demos.collect import run_episode
-    from xrobot.envs.lift import EnvSpec, make_env
+    import xrobot.arm.experts as expert_mod
+    from xrobot.arm.collect import run_episode
+    from xrobot.arm.envs.lift import EnvSpec, make_env
     from xrobot.errors import XRobotError
 
     try:

@@ -8,7 +8,7 @@ the measured rate.
     python scripts/bench_train.py [--threads 1] [--device auto] [--steps 50] [--epochs 4] [--presets paper,maze-d]
                                   [--methods ours] [--set disc_grad_penalty=1 anchor_weight=1] [--profile]
 
-The FLOPs come from the layer shapes (``xrobot.align.bench``): *ratio* counts forward + backward
+The FLOPs come from the layer shapes (``xrobot.methods.latent.bench``): *ratio* counts forward + backward
 as 6 x MACs per layer of every back-propagated pass (2 x for a forward-only one), *exact* only the
 matmuls autograd runs, and *matmul-only* is the exact rate of the alignment step's matmuls replayed
 alone at its shapes: the most a step of these shapes can reach. ``--profile`` adds, per preset and
@@ -26,10 +26,11 @@ import time
 import numpy as np
 import torch
 
-from xrobot.align import AlignConfig, measure_throughput, resolve_device
-from xrobot.align.bench import profile_align_step
+from xrobot.methods.latent import AlignConfig, measure_throughput
+from xrobot.core.runtime import resolve_device
+from xrobot.methods.latent.bench import profile_align_step
 
-# Sawyer / UR5e flat states and OSC actions (xrobot.envs.layout); maze dims for the maze presets
+# Sawyer / UR5e flat states and OSC actions (xrobot.arm.envs.layout); maze dims for the maze presets
 DIMS = {"paper": ([32, 37], [4, 4], 9), "maze-d": ([4, 4], [2, 2], 26), "maze-mr": ([4, 29], [2, 8], 26)}
 
 
@@ -101,9 +102,9 @@ def main() -> None:
 def state_write_cost(cfg: AlignConfig, sdims, adims, ntasks, repeats: int = 5) -> tuple[int, float, int]:
     """Bytes and mean seconds of one ``save_align_state`` of this network with stepped Adam
     optimisers (their moment buffers are most of the file), and its parameter count."""
-    from xrobot.align import LatentPolicyModel
-    from xrobot.align.sampling import IndexStream
-    from xrobot.align.state import save_align_state
+    from xrobot.methods.latent import LatentPolicyModel
+    from xrobot.core.sampling import IndexStream
+    from xrobot.methods.latent.state import save_align_state
 
     model = LatentPolicyModel(sdims, adims, ntasks, cfg)
     opts = {"model": torch.optim.Adam([p for n in ("encoder", "policy", "decoder")

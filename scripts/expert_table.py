@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Per-position success table of the scripted Lift expert, as a markdown table.
 
-Runs ``--episodes`` expert episodes per task in one process with :func:`xrobot.demos.collect.run_episode`
+Runs ``--episodes`` expert episodes per task in one process with :func:`xrobot.arm.collect.run_episode`
 (the very function collection uses, with the same episode seeds), e.g.
 
     python scripts/expert_table.py --robot UR5e --controller joint --tasks 0-8 --episodes 20
@@ -32,9 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="base seed (as xrobot collect --seed)")
     a = ap.parse_args(argv)
 
-    from xrobot.demos.collect import run_episode
-    from xrobot.envs.lift import EnvSpec, make_env
-    from xrobot.envs.tasks import block_xy, parse_tasks
+    from xrobot.arm.collect import run_episode
+    from xrobot.arm.envs.lift import EnvSpec, make_env
+    from xrobot.arm.envs.tasks import block_xy, parse_tasks
     from xrobot.errors import XRobotError
 
     try:

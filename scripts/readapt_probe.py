@@ -33,9 +33,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from xrobot.align import DomainData, adapt, load_checkpoint, save_checkpoint
+    from xrobot.core.data import DomainData
+    from xrobot.methods.latent import adapt, load_checkpoint, save_checkpoint
     from xrobot.data.dataset import load_demo_arrays
-    from xrobot.transfer import evaluate_run
+    from xrobot.arm.transfer import evaluate_run
 
     torch.set_num_threads(1)
     run = Path(a.run_dir)

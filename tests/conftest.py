@@ -12,8 +12,8 @@ import pytest
 
 from xrobot.data import schema as S
 from xrobot.data.hdf5 import Episode
-from xrobot.envs.layout import StateLayout
-from xrobot.envs.robots import MODEL_VERSION
+from xrobot.arm.envs.layout import StateLayout
+from xrobot.arm.envs.robots import MODEL_VERSION
 
 SYNTH_SIZES = {"robot0_joint_pos_cos": 3, "robot0_joint_pos_sin": 3, "robot0_joint_vel": 3,
                "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2,
@@ -53,7 +53,7 @@ def one_torch_thread():
 @pytest.fixture(scope="session")
 def small_collection(tmp_path_factory):
     """A real UR5e OSC collection: 2 demos on each of tasks 0 and 4, with one video."""
-    from xrobot.demos.collect import CollectConfig, collect
+    from xrobot.arm.collect import CollectConfig, collect
 
     out = tmp_path_factory.mktemp("demos") / "UR5e_osc.hdf5"
     result = collect(CollectConfig(robot="UR5e", tasks=[0, 4], episodes=2, workers=1, seed=3,

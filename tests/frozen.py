@@ -27,7 +27,7 @@ GOLDEN = Path(__file__).with_name("golden") / "frozen_runs.json"
 _VOLATILE = {"seconds", "samples_per_s", "wall_s", "time", "throughput", "reused_seconds", "video", "steps_per_s",
              "episodes_per_s", "files"}
 #: measurements beside training that read the model and change nothing (the encoder's gradient
-#: norms of xrobot.align.train.encoder_gradients): left out, so the digests recorded before they
+#: norms of xrobot.methods.latent.training_latent.encoder_gradients): left out, so the digests recorded before they
 #: existed still say whether training itself computes the same bits
 _PROBES = {"encoder_grad_bc", "encoder_grad_align", "latent_norm"}
 

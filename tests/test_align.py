@@ -1,4 +1,4 @@
-"""xrobot.align on synthetic data: the method's properties, not only that the code runs.
+"""xrobot.methods.latent on synthetic data: the method's properties, not only that the code runs.
 
 The synthetic problem (``Problem``) has a 2-D latent position x and nine goal-reaching tasks on a
 3 x 3 grid of goals (as the Lift block grid): the expert action is ``clip(3 (g_k - x), -1, 1)``.
@@ -21,11 +21,12 @@ import numpy as np
 import pytest
 import torch
 
-from xrobot.align import (FORMAT_VERSION, AlignConfig, DomainData, LatentPolicyModel,
-                          LoadedPolicy, Normalizer, adapt, align, fit_normalizers, load_checkpoint,
-                          matmul_gflops, measure_throughput, resolve_device, save_checkpoint,
-                          seed_everything, training_flops_per_sample)
-from xrobot.align.losses import adversarial_loss, discriminator_loss
+from xrobot.methods.latent import (FORMAT_VERSION, AlignConfig, LatentPolicyModel, adapt, align, load_checkpoint,
+                                   matmul_gflops, measure_throughput, save_checkpoint, training_flops_per_sample)
+from xrobot.core.data import DomainData, Normalizer, fit_normalizers
+from xrobot.core.checkpoint import LoadedPolicy
+from xrobot.core.runtime import resolve_device, seed_everything
+from xrobot.methods.latent.losses import adversarial_loss, discriminator_loss
 from xrobot.errors import XRobotError
 
 
@@ -268,7 +269,7 @@ def test_balanced_batches_and_epoch_length():
 
 
 def test_steps_per_epoch_bounds():
-    from xrobot.align.sampling import check_epoch_bounds, steps_per_epoch
+    from xrobot.core.sampling import check_epoch_bounds, steps_per_epoch
 
     assert steps_per_epoch(100, 32) == 4  # the last, partial batch is completed from the next pass
     assert steps_per_epoch(100, 32, cap=3) == 3 and steps_per_epoch(100, 32, floor=10) == 10
@@ -362,7 +363,7 @@ def test_all_domains_through_the_shared_trunks_at_once_is_each_domain_alone(meth
 def test_an_untrained_term_is_measured_without_changing_training(monkeypatch):
     """The terms a step does not train on (here both: lam = 0) are measured on every
     UNTRAINED_TERM_EVERY-th step: how often changes what is measured, never what is trained."""
-    import xrobot.align.train as train
+    import xrobot.methods.latent.training_latent as train
 
     runs = {}
     for every in (1, 3, 1000):
@@ -448,7 +449,7 @@ def test_adversarial_forms_pull_on_the_margin_as_analysed(form, gradient):
 
 
 def test_bc_loss_sums_or_averages_over_action_dimensions():
-    from xrobot.align.losses import bc_loss
+    from xrobot.methods.latent.losses import bc_loss
 
     pred, target = torch.randn(8, 4), torch.randn(8, 4)
     mean = bc_loss(pred, target)
@@ -462,7 +463,7 @@ def test_encoder_gradients_are_measured_without_changing_training():
     """The per-epoch probe of what pulls on the encoder: BC's and lam * L_adv's gradient norms
     (0 for lam = 0) and the latent norm; training with it is bit-identical to the same run's
     weights whatever lam the probe reports, and the probe reads only."""
-    from xrobot.align.train import encoder_gradients
+    from xrobot.methods.latent.training_latent import encoder_gradients
 
     model, hist = trained_tiny(tiny_cfg(lam=0.0))
     assert len(hist["encoder_grad_bc"]) == 2 and all(g > 0 for g in hist["encoder_grad_bc"])
@@ -592,7 +593,7 @@ def test_throughput_helpers():
     assert training_flops_per_sample(model, r1) == pytest.approx(training_flops_per_sample(model) + 6 * disc)
     # a term only measured (lam = 0, or the MMD loss) is a forward of the discriminator, not a pass
     # back, on one step in UNTRAINED_TERM_EVERY
-    from xrobot.align.train import UNTRAINED_TERM_EVERY
+    from xrobot.methods.latent.training_latent import UNTRAINED_TERM_EVERY
 
     for cfg in (dataclasses.replace(model.cfg, lam=0.0), dataclasses.replace(model.cfg, align_loss="mmd")):
         assert training_flops_per_sample(model, cfg) == pytest.approx(
@@ -612,7 +613,7 @@ def test_throughput_helpers():
 
 
 def test_epoch_batches_are_the_step_by_step_draws():
-    from xrobot.align.sampling import IndexStream, draw_batches, epoch_batches
+    from xrobot.core.sampling import IndexStream, draw_batches, epoch_batches
 
     def streams(rng):  # unequal sizes: the small stream wraps, and its new permutation interleaves
         return [IndexStream(23, 8, rng), IndexStream(9, 8, rng)]
@@ -642,7 +643,7 @@ def _loop_adam(params, lr):
 def test_fused_adam_is_the_same_update_within_rounding(monkeypatch):
     """Training's fused Adam kernel and torch's per-tensor loop: the same update in another
     floating-point order, so a short alignment agrees closely, not bit for bit."""
-    import xrobot.align.train as train
+    import xrobot.methods.latent.training_latent as train
 
     fused_model, fused = trained_tiny(tiny_cfg(disc_grad_penalty=1.0))
     monkeypatch.setattr(train, "_adam", _loop_adam)
@@ -722,7 +723,7 @@ def test_checkpoint_version_mismatch_and_garbage(tmp_path):
 
 
 def test_align_imports_neither_robosuite_nor_maze():
-    code = ("import sys, xrobot.align; "
+    code = ("import sys, xrobot.methods.latent; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('robosuite', 'maze', 'mujoco')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -731,7 +732,7 @@ def test_align_imports_neither_robosuite_nor_maze():
 def test_input_gradient_penalty_matches_the_analytic_gradient():
     """For logits = z W^T + b, d CE_i / d z_i = W^T (softmax_i - onehot_i); the penalty is the mean
     squared norm of that, and its own gradient (it must train the discriminator) is finite-difference exact."""
-    from xrobot.align.losses import input_gradient_penalty
+    from xrobot.methods.latent.losses import input_gradient_penalty
 
     g = torch.Generator().manual_seed(0)
     z = torch.randn(6, 4, generator=g, dtype=torch.float64, requires_grad=True)
@@ -775,7 +776,7 @@ def _stop_after(epoch: int):
                                 dict(align_loss="mmd", min_steps_per_epoch=9),
                                 dict(anchor_weight=0.5, action_anchor_weight=0.5)])
 def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
-    from xrobot.align.state import ALIGN_STATE_FILE, saved_align_epochs
+    from xrobot.methods.latent.state import ALIGN_STATE_FILE, saved_align_epochs
 
     strip = lambda h: {k: v for k, v in h.items() if k not in ("wall_s", "samples_per_s")}
     # the action anchor needs one action size in both domains
@@ -812,7 +813,7 @@ def test_a_state_written_by_the_adam_loop_resumes_on_the_loop(tmp_path, monkeypa
     """An alignment interrupted under Adam's per-tensor loop (the optimiser before the fused
     kernel) resumes bit-identically on the loop under the fused default: the saved optimiser
     state keeps its own setting."""
-    import xrobot.align.train as train
+    import xrobot.methods.latent.training_latent as train
 
     domains, cfg, state = tiny_problem(n=(200, 50)), tiny_cfg(align_epochs=4), tmp_path / "align_state.pt"
     fused_adam = train._adam
@@ -829,7 +830,7 @@ def test_a_state_written_by_the_adam_loop_resumes_on_the_loop(tmp_path, monkeypa
 
 
 def test_a_resumed_alignment_counts_the_earlier_epochs_time(tmp_path):
-    from xrobot.align.state import alignment_phase, saved_align_epochs
+    from xrobot.methods.latent.state import alignment_phase, saved_align_epochs
 
     history = {"epoch": [1, 2, 3], "wall_s": [2.0, 3.0, 5.0]}
     assert alignment_phase(history, 5.5, 0) == {"seconds": 5.5, "history": history}
@@ -862,7 +863,7 @@ def test_resuming_with_other_options_or_data_is_refused(tmp_path):
 
 
 def test_torch_threads_sets_and_restores_the_thread_count():
-    from xrobot.align.runtime import torch_threads
+    from xrobot.core.runtime import torch_threads
 
     before = torch.get_num_threads()
     with torch_threads(1):
@@ -1030,7 +1031,7 @@ def test_action_anchor_writes_shared_targets_when_the_domains_commands_differ():
 def test_data_fingerprint_covers_anchors_and_is_unchanged_without_them():
     import hashlib
 
-    from xrobot.align.state import data_fingerprint
+    from xrobot.methods.latent.state import data_fingerprint
 
     plain = tiny_problem()
     h = hashlib.sha1()  # the fingerprint as it was before anchors existed
@@ -1051,7 +1052,8 @@ def test_a_diverged_loss_stops_training_naming_phase_epoch_and_loss(tmp_path):
     one-line error, and keeps no state of the diverged epoch."""
     import math
 
-    from xrobot.align import AlignConfig, DomainData, LatentPolicyModel, align
+    from xrobot.methods.latent import AlignConfig, LatentPolicyModel, align
+    from xrobot.core.data import DomainData
     from xrobot.errors import XRobotError
 
     rng = np.random.default_rng(0)

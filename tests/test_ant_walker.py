@@ -55,7 +55,7 @@ def test_maze_mr_runs_end_to_end(tmp_path):
     import json
 
     from maze.transfer import MazeTransferConfig, run_maze_transfer
-    from xrobot.align import load_checkpoint
+    from xrobot.methods.latent import load_checkpoint
 
     cfg = MazeTransferConfig(setting="MR", maze="umaze", method="ours-s", target_goal=4, demos=2, seed=0,
                              episodes=1, source_episodes=1, video=0, out=str(tmp_path / "run"),

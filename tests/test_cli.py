@@ -26,7 +26,7 @@ def test_help_lists_commands():
 
 def test_quick_transfer_defaults_and_run_dir(monkeypatch):
     import xrobot.cli as cli
-    import xrobot.transfer as transfer
+    import xrobot.arm.transfer as transfer
 
     seen = {}
 
@@ -49,7 +49,7 @@ def test_quick_transfer_defaults_and_run_dir(monkeypatch):
 
 def test_no_flag_runs_the_default_recipe_and_paper_the_papers(monkeypatch):
     import xrobot.cli as cli
-    import xrobot.transfer as transfer
+    import xrobot.arm.transfer as transfer
 
     seen = []
     monkeypatch.setattr(transfer, "run_transfer", lambda cfg: seen.append(cfg.validate()) or {"config": {}, "phases": {}})

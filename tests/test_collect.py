@@ -7,8 +7,8 @@ import pytest
 
 from xrobot.data import schema as S
 from xrobot.data.hdf5 import DemoFile
-from xrobot.demos.collect import CollectConfig, collect
-from xrobot.envs.lift import make_env_from_args
+from xrobot.arm.collect import CollectConfig, collect
+from xrobot.arm.envs.lift import make_env_from_args
 from xrobot.errors import XRobotError
 
 pytestmark = pytest.mark.sim
@@ -47,7 +47,7 @@ def test_stored_states_replay_to_stored_observations(small_collection):
 def test_env_args_rebuild_with_robosuite_make(small_collection):
     import robosuite
 
-    from xrobot.envs import register
+    from xrobot.arm.envs.lift import register
 
     register()
     with DemoFile(small_collection.path) as f:
@@ -153,7 +153,7 @@ def test_killed_collection_resumes(tmp_path):
 @pytest.fixture
 def no_simulator(monkeypatch):
     """Fail the test if collection builds an environment."""
-    import xrobot.demos.collect as collect_mod
+    import xrobot.arm.collect as collect_mod
 
     def refuse(*args, **kwargs):
         raise AssertionError("a simulator was built before the refusal")
@@ -236,7 +236,7 @@ def test_cli_refusals_are_one_line_with_exit_2(tmp_path):
 def test_progress_in_a_log_is_lines_not_carriage_returns(monkeypatch):
     import io
 
-    from xrobot.demos.progress import Progress
+    from xrobot.arm.progress import Progress
 
     monkeypatch.delenv("XROBOT_PROGRESS", raising=False)
     log = io.StringIO()  # not a terminal

@@ -1,15 +1,15 @@
-"""The offline diagnosis of xrobot.evaluate.diagnose on synthetic demos: the probe learns what it
+"""The offline diagnosis of xrobot.arm.diagnose on synthetic demos: the probe learns what it
 is shown, the gripper belief's sign and units, and the action error against a direct computation."""
 
 import numpy as np
 import pytest
 
-from xrobot.align import AlignConfig, LatentPolicyModel
-from xrobot.align.checkpoint import LoadedPolicy
-from xrobot.align.data import Normalizer
+from xrobot.methods.latent import AlignConfig, LatentPolicyModel
+from xrobot.core.checkpoint import LoadedPolicy
+from xrobot.core.data import Normalizer
 from xrobot.data.dataset import DemoArrays
-from xrobot.envs.layout import StateLayout
-from xrobot.evaluate.diagnose import NEAR_CUBE, action_error, fit_latent_probe, gripper_belief, summary_row
+from xrobot.arm.envs.layout import StateLayout
+from xrobot.arm.diagnose import NEAR_CUBE, action_error, fit_latent_probe, gripper_belief, summary_row
 
 # a proprio part the model sees (joint features, eef position) and the cube's offset after it
 LAYOUT = StateLayout(("robot0_joint_pos_cos", "robot0_eef_pos", "gripper_to_cube_pos"), (2, 3, 3))
@@ -114,7 +114,7 @@ def test_summary_row_of_a_diagnosis_without_target_task_demos():
 @pytest.mark.parametrize("bad", [0, -3])
 def test_diagnose_run_refuses_bad_demo_and_step_counts(bad, tmp_path):
     from xrobot.errors import XRobotError
-    from xrobot.evaluate.diagnose import diagnose_run
+    from xrobot.arm.diagnose import diagnose_run
 
     with pytest.raises(XRobotError, match=f"--demos must be >= 1, got {bad}"):
         diagnose_run(tmp_path, demos=bad)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from xrobot.demos.collect import run_episode
-from xrobot.envs import make_env
-from xrobot.envs.lift import EnvSpec, INIT_EEF_BOX
-from xrobot.envs.robots import ROBOTIQ_FINGER_DAMPING, ROBOTIQ_FINGER_KP
+from xrobot.arm.collect import run_episode
+from xrobot.arm.envs.lift import make_env
+from xrobot.arm.envs.spec import INIT_EEF_BOX, EnvSpec
+from xrobot.arm.envs.robots import ROBOTIQ_FINGER_DAMPING, ROBOTIQ_FINGER_KP
 
 pytestmark = pytest.mark.sim
 
@@ -72,7 +72,7 @@ def test_same_seed_same_start_on_both_robots():
 
 @pytest.mark.parametrize("task", [0, 8])
 def test_cube_at_task_position(task):
-    from xrobot.envs.tasks import block_xy
+    from xrobot.arm.envs.tasks import block_xy
 
     env = make_env(robot="UR5e", task_id=4)
     env.set_task(task)
@@ -97,12 +97,12 @@ def test_other_single_arm_robots_lift(robot):
 @pytest.mark.parametrize("robot,controller", [("UR5e", "osc"), ("Sawyer", "osc"), ("UR5e", "joint"),
                                               ("Sawyer", "joint")])
 def test_compiled_controllers_compute_robosuites_torques(robot, controller):
-    """Model version 3 runs the arm controllers compiled (xrobot.envs.control_loop): on the states
+    """Model version 3 runs the arm controllers compiled (xrobot.arm.envs.control_loop): on the states
     of an expert episode, its torques are robosuite's controllers' own, up to rounding."""
     import mujoco
 
-    from xrobot.demos.expert import LiftExpert
-    from xrobot.envs.control_loop import _arm_state
+    from xrobot.arm.experts import LiftExpert
+    from xrobot.arm.envs.control_loop import _arm_state
 
     env = make_env(robot=robot, controller=controller)
     env.reset(seed=3)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from xrobot.evaluate import OUTCOMES, REACH_RADIUS, EpisodeResult, EvalConfig, EvalResult, evaluate_policy
+from xrobot.arm.evaluate import OUTCOMES, REACH_RADIUS, EpisodeResult, EvalConfig, EvalResult, evaluate_policy
 
 
 def episode(**kw) -> EpisodeResult:
@@ -38,9 +38,9 @@ def test_outcome_counts_cover_every_episode():
 def _expert_policy(monkeypatch, change):
     """A policy fn that runs the scripted expert on the env ``evaluate_policy`` builds (caught at
     ``make_env``), its action passed through ``change(expert, action)``."""
-    import xrobot.evaluate.rollout as rollout
-    from xrobot.demos.expert import LiftExpert
-    from xrobot.envs.lift import make_env
+    import xrobot.arm.evaluate as rollout
+    from xrobot.arm.experts import LiftExpert
+    from xrobot.arm.envs.lift import make_env
 
     live = {}
 
@@ -72,8 +72,8 @@ def _no_lift(expert, action):
 @pytest.mark.sim
 @pytest.mark.parametrize("robot", ["Sawyer", "UR5e"])
 def test_episode_measures_tell_where_an_expert_with_a_part_missing_fails(monkeypatch, robot):
-    from xrobot.envs.layout import StateLayout
-    from xrobot.envs.lift import EnvSpec, make_env
+    from xrobot.arm.envs.layout import StateLayout
+    from xrobot.arm.envs.lift import EnvSpec, make_env
 
     spec = EnvSpec(robot=robot, task_id=4)
     probe = make_env(spec)

@@ -28,7 +28,7 @@ def workspace(tmp_path_factory) -> Path:
     under the OSC name, a complete run directory, a robomimic-layout HDF5 file that is not ours, and a plain
     HDF5 file."""
     from xrobot.data.hdf5 import DemoWriter
-    from xrobot.transfer import TransferConfig
+    from xrobot.arm.transfer import TransferConfig
 
     root = tmp_path_factory.mktemp("faults")
     data = root / "data"

@@ -1,4 +1,4 @@
-"""xrobot.baselines.gama on the synthetic two-domain problem of test_align, plus its mechanics.
+"""xrobot.methods.gama on the synthetic two-domain problem of test_align, plus its mechanics.
 
 The problem (``test_align.Problem``): a 2-D latent position x, nine goal-reaching tasks; domain 0
 observes ``A0 x + b0`` (4-D), domain 1 ``A1 x + b1`` (5-D), and domain 1's actions are domain 0's
@@ -17,13 +17,15 @@ import pytest
 import torch
 
 from test_align import HORIZON, PROXY, TARGET, Problem  # the same synthetic construction
-from xrobot.align import (AlignConfig, DomainData, LatentPolicyModel, LoadedPolicy, Normalizer,
-                          fit_normalizers, save_checkpoint, seed_everything)
-from xrobot.align.checkpoint import _KIND as ALIGN_CHECKPOINT_KIND
-from xrobot.baselines import (ALIGN_KIND, GAMA_FORMAT_VERSION, PHASES, GamaConfig, GamaModel,
-                              LoadedGama, adapt_policy, align_maps, checkpoint_kind, fit_dynamics,
-                              fit_source_policy, load_gama, load_policy, per_phase_progress,
-                              phase_records, save_gama, train_gama, transitions)
+from xrobot.methods.latent import AlignConfig, LatentPolicyModel, save_checkpoint
+from xrobot.core.data import DomainData, Normalizer, fit_normalizers
+from xrobot.core.checkpoint import LoadedPolicy
+from xrobot.core.runtime import seed_everything
+from xrobot.methods.latent import CHECKPOINT_KIND as ALIGN_KIND
+from xrobot.methods.gama import (GAMA_FORMAT_VERSION, PHASES, GamaConfig, GamaModel, LoadedGama,
+                                 adapt_policy, align_maps, fit_dynamics, fit_source_policy, load_gama,
+                                 per_phase_progress, phase_records, save_gama, train_gama, transitions)
+from xrobot.methods import checkpoint_kind, load_policy
 from xrobot.errors import XRobotError
 
 
@@ -282,7 +284,7 @@ def test_config_defaults_validation_and_round_trip():
 def test_generator_loss_forms():
     model = GamaModel([3, 3], [2, 2], 2, tiny_cfg(gen_loss="minimax"))
     assert model(torch.zeros(4, 3), 0, 1).shape == (4, 2)
-    from xrobot.baselines.gama import _gen_loss
+    from xrobot.methods.gama import _gen_loss
     logits = torch.tensor([-3.0, 0.0, 3.0])
     d = torch.sigmoid(logits)
     assert torch.allclose(_gen_loss(logits, "nonsaturating"), -torch.log(d).mean())
@@ -324,7 +326,6 @@ def test_save_load_round_trip_is_exact_and_load_policy_dispatches(tmp_path):
         loaded.act(np.zeros(3), 0, 0)
 
     # one loader for both kinds of checkpoint
-    assert ALIGN_KIND == ALIGN_CHECKPOINT_KIND
     assert checkpoint_kind(path) == "xrobot.baselines.gama"
     assert isinstance(load_policy(path), LoadedGama)
     acfg = AlignConfig(hidden=8, latent_dim=4, enc_layers=1, policy_layers=1, dec_layers=1,
@@ -362,7 +363,7 @@ def test_checkpoint_errors(tmp_path):
 
 
 def test_baselines_import_neither_robosuite_nor_maze():
-    code = ("import sys, xrobot.baselines; "
+    code = ("import sys, xrobot.methods.gama; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('robosuite', 'maze', 'mujoco')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)

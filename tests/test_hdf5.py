@@ -6,7 +6,7 @@ from conftest import synthetic_episode, synthetic_header
 from xrobot.data import schema as S
 from xrobot.data.dataset import load_demo_arrays
 from xrobot.data.hdf5 import DemoFile, DemoWriter
-from xrobot.envs.robots import MODEL_VERSION
+from xrobot.arm.envs.robots import MODEL_VERSION
 from xrobot.errors import XRobotError
 
 

@@ -1,12 +1,12 @@
 """DESIGN.md's dependency rules, enforced.
 
-``xrobot.data`` and ``xrobot.align`` import no simulator and no ``maze``; nothing in ``xrobot``
+``xrobot.data`` and ``xrobot.methods.latent`` import no simulator and no ``maze``; nothing in ``xrobot``
 imports ``maze`` except the CLI's dispatch; reports take numbers (no models, no torch); scripts
 import the installed package and never patch ``sys.path``.
 
 Each rule is checked statically (every import statement of every file, those inside functions
 included) and, where an import's side effects matter, in a fresh interpreter: importing any
-``xrobot.align`` module runs ``xrobot/align/__init__.py``, so only a real import shows what loads.
+``xrobot.methods.latent`` module runs ``xrobot/methods/latent/__init__.py``, so only a real import shows what loads.
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SIMULATORS = ("mujoco", "robosuite", "gymnasium", "gymnasium_robotics")
 # the Lift domain's simulator-side packages, which data and align must not reach into
-DOMAIN = ("xrobot.envs", "xrobot.demos", "xrobot.evaluate")
+DOMAIN = ("xrobot.arm.envs", "xrobot.arm", "xrobot.arm.evaluate")
 PURE_BANNED = SIMULATORS + DOMAIN + ("maze",)
-REPORT_BANNED = ("torch", "xrobot.align.models", "xrobot.baselines")
+REPORT_BANNED = ("torch", "xrobot.methods.latent.modeling_latent", "xrobot.methods.gama")
 
 
 def _files(*parts: str) -> list[Path]:
@@ -166,18 +166,18 @@ def _describe_loaded(loaded: dict[str, list[str]]) -> list[str]:
     return out
 
 
-# --- xrobot.data and xrobot.align: arrays only --------------------------------------------------
+# --- xrobot.data and xrobot.methods.latent: arrays only --------------------------------------------------
 
 def test_data_and_align_load_no_simulator_and_no_maze():
-    modules = _modules_of("xrobot.data", "xrobot.align")
-    assert "xrobot.data.hdf5" in modules and "xrobot.align.train" in modules
+    modules = _modules_of("xrobot.data", "xrobot.methods.latent")
+    assert "xrobot.data.hdf5" in modules and "xrobot.methods.latent.training_latent" in modules
     bad = _describe_loaded(loaded_after_import(modules, PURE_BANNED))
-    assert not bad, "xrobot.data / xrobot.align must load no simulator and no maze:\n" + "\n".join(bad)
+    assert not bad, "xrobot.data / xrobot.methods.latent must load no simulator and no maze:\n" + "\n".join(bad)
 
 
 def test_data_and_align_import_no_simulator_domain_or_maze():
     bad = violations(_files("xrobot", "data") + _files("xrobot", "align"), PURE_BANNED)
-    assert not bad, "xrobot.data / xrobot.align must import no simulator, no Lift domain code and " \
+    assert not bad, "xrobot.data / xrobot.methods.latent must import no simulator, no Lift domain code and " \
                     "no maze:\n" + "\n".join(bad)
 
 
@@ -233,10 +233,10 @@ def test_the_scans_see_every_form():
               "from ..envs.tasks import block_xy\n"
               "def f():\n    import maze.cli\n    importlib.import_module('robosuite')\n")
     found = [module for _, module in imports(probe, source)]
-    for module in ("mujoco.viewer", "xrobot.envs", "xrobot.data.hdf5", "xrobot.envs.tasks.block_xy", "maze.cli",
+    for module in ("mujoco.viewer", "xrobot.arm.envs", "xrobot.data.hdf5", "xrobot.arm.envs.tasks.block_xy", "maze.cli",
                    "robosuite"):
         assert module in found, module
-    assert _matches("xrobot.envs.layout", PURE_BANNED) == "xrobot.envs"
+    assert _matches("xrobot.arm.envs.layout", PURE_BANNED) == "xrobot.arm.envs"
     assert _matches("xrobot.envsx", PURE_BANNED) is None
     assert import_chain("xrobot.data.dataset", ("h5py",))[-1].endswith("imports h5py")
     # a package's __init__ runs too: every xrobot.data module reaches h5py through xrobot/data/__init__.py

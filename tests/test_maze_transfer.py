@@ -27,7 +27,7 @@ def tiny_run(tmp_path_factory):
 
 
 def test_run_directory_is_complete(tiny_run):
-    from xrobot.align import load_checkpoint
+    from xrobot.methods.latent import load_checkpoint
 
     cfg, metrics = tiny_run
     run = cfg.out
@@ -135,7 +135,8 @@ def test_action_transfer_of_an_exactly_transferring_model_is_its_source_error():
     import torch
 
     from maze.settings import get_setting
-    from xrobot.align import AlignConfig, LatentPolicyModel, Normalizer
+    from xrobot.methods.latent import AlignConfig, LatentPolicyModel
+    from xrobot.core.data import Normalizer
 
     setting = get_setting("OA")
     rng = np.random.default_rng(0)
@@ -165,7 +166,8 @@ def test_action_transfer_of_an_exactly_transferring_model_is_its_source_error():
 def test_gama_run_directory_and_reevaluation(tmp_path):
     """GAMA goes through the same command, run directory, report and re-evaluation as the method;
     its alignment score is that of the state map f (GamaModel.encode)."""
-    from xrobot.baselines import GAMA_KIND, load_policy
+    from xrobot.methods.gama import GAMA_KIND
+    from xrobot.methods import load_policy
 
     root = tmp_path
     cfg = MazeTransferConfig(setting="O", maze="umaze", method="gama", target_goal=4, demos=2, seed=0,
@@ -304,7 +306,7 @@ def test_an_interrupted_run_resumes_to_the_uninterrupted_checkpoint(tiny_run, tm
     import torch
 
     import xrobot.pipeline.run as pipeline_run
-    from xrobot.align import ALIGN_STATE_FILE
+    from xrobot.methods.latent import ALIGN_STATE_FILE
     from xrobot.report import RunDir
 
     cfg, _ = tiny_run

@@ -1,6 +1,6 @@
 """The MMD alignment term (``AlignConfig.align_loss="mmd"``): the estimator's maths, then training.
 
-Maths: the vectorised estimator of ``xrobot.align.losses.latent_mmd`` against a direct double-loop
+Maths: the vectorised estimator of ``xrobot.methods.latent.losses.latent_mmd`` against a direct double-loop
 reference; ~0 for one distribution, growing with a mean shift; the biased form non-negative; both
 symmetric; invariant to rescaling; per task when asked. Training: on test_align's synthetic
 two-domain problem, MMD alignment brings corresponding states together in z, as the adversarial
@@ -14,8 +14,10 @@ import pytest
 import torch
 
 from test_align import PROXY, Problem, correspondence_error, small_cfg, tiny_cfg, tiny_problem
-from xrobot.align import AlignConfig, LatentPolicyModel, align, fit_normalizers, seed_everything
-from xrobot.align.losses import MMD_BANDWIDTHS, latent_mmd, mmd2
+from xrobot.methods.latent import AlignConfig, LatentPolicyModel, align
+from xrobot.core.data import fit_normalizers
+from xrobot.core.runtime import seed_everything
+from xrobot.methods.latent.losses import MMD_BANDWIDTHS, latent_mmd, mmd2
 from xrobot.errors import XRobotError
 
 

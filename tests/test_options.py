@@ -80,7 +80,7 @@ def test_every_transfer_option_is_a_flag_with_help():
     """A run config's every field is one flag (or Python-only by choice), with its docstring as help."""
     from maze.transfer import MazeTransferConfig
     from xrobot.options import option_flag
-    from xrobot.transfer import TransferConfig
+    from xrobot.arm.transfer import TransferConfig
 
     for cls in (TransferConfig, MazeTransferConfig):
         docs = field_docs(cls)
@@ -95,7 +95,7 @@ def test_every_transfer_option_is_a_flag_with_help():
 
 def test_cli_flags_reach_the_config(monkeypatch):
     import xrobot.cli as cli
-    import xrobot.transfer as transfer
+    import xrobot.arm.transfer as transfer
 
     seen = {}
     monkeypatch.setattr(transfer, "run_transfer", lambda cfg: seen.setdefault("cfg", cfg) and {})
@@ -108,7 +108,7 @@ def test_cli_flags_reach_the_config(monkeypatch):
 
 
 def test_run_names_differ_for_every_option_that_changes_the_result():
-    from xrobot.transfer import TransferConfig
+    from xrobot.arm.transfer import TransferConfig
 
     default = TransferConfig().validate().out
     assert default == "runs/Sawyer-UR5e_ours-s_lam0.5_task4_seed0"
@@ -133,8 +133,8 @@ def test_a_new_method_is_one_registration(tmp_path, monkeypatch):
     """A method registered from outside the package runs through the pipeline untouched; the
     options it does not declare are refused for it."""
     import xrobot.methods as methods
-    from xrobot.methods.latent import LatentMethod
-    from xrobot.transfer import TransferConfig
+    from xrobot.methods.latent.method_latent import LatentMethod
+    from xrobot.arm.transfer import TransferConfig
 
     class Narrow(LatentMethod):
         names = ("ours-narrow",)
@@ -157,7 +157,7 @@ def test_a_new_method_is_one_registration(tmp_path, monkeypatch):
 def test_a_recipe_keeps_only_its_budget_for_another_method():
     """The default recipe's objective (lambda 0, the anchors) is its method's: with --method gama
     the run keeps the recipe's data and budget and GAMA's own objective."""
-    from xrobot.transfer import TransferConfig
+    from xrobot.arm.transfer import TransferConfig
 
     cfg = TransferConfig.from_recipe("default", method="gama").validate()
     assert (cfg.method, cfg.lam, cfg.anchor_weight, cfg.action_anchor_weight) == ("gama", 0.5, 0.0, 0.0)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from xrobot.transfer import TransferConfig
+from xrobot.arm.transfer import TransferConfig
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
@@ -55,7 +55,7 @@ def test_adversarial_form_is_a_transfer_option():
 
 
 def _write_cell_config(run_dir: Path, cfg: TransferConfig) -> None:
-    """The config.json a cell's run directory records (as xrobot.transfer writes it)."""
+    """The config.json a cell's run directory records (as xrobot.arm.transfer writes it)."""
     import json
     from dataclasses import asdict
 
@@ -144,7 +144,7 @@ def test_outcomes_command_counts_every_evaluation_of_the_runs(tmp_path, capsys):
 
     from xrobot.cli import main as cli_main
 
-    from xrobot.evaluate import EpisodeResult, EvalResult
+    from xrobot.arm.evaluate import EpisodeResult, EvalResult
 
     def evaluation(robot, *specs):
         eps = [EpisodeResult(i, 0, success=s, unstable=False, length=10, closest_approach=d,

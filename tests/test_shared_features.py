@@ -5,10 +5,12 @@ import numpy as np
 import pytest
 import torch
 
-from xrobot.align.data import Normalizer
-from xrobot.baselines.shared_features import (FEATURES, LoadedSharedFeatures, SharedFeatureConfig,
-                                              SharedFeatureModel, feature_map, gripper_opening_map,
-                                              load_shared_features, save_shared_features, standardised_maps)
+from xrobot.core.data import Normalizer
+from xrobot.methods.shared_features.modeling_shared_features import (FEATURES, LoadedSharedFeatures,
+                                                                     SharedFeatureConfig, SharedFeatureModel,
+                                                                     feature_map, gripper_opening_map,
+                                                                     load_shared_features, save_shared_features,
+                                                                     standardised_maps)
 from xrobot.data.layout import StateLayout
 from xrobot.errors import XRobotError
 

@@ -89,7 +89,7 @@ def test_bad_table_input_is_refused_before_any_cell(tmp_path):
 
 def test_every_registered_table_plans_under_every_protocol(tmp_path):
     """Each table's every cell is a valid run config under each protocol (nothing is run)."""
-    import xrobot.table.robot  # noqa: F401
+    import xrobot.arm.tables  # noqa: F401
     from xrobot.table import get_table, table_names
 
     for name in table_names():

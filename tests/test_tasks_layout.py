@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from xrobot.envs.layout import PROPRIO_KEYS, StateLayout
-from xrobot.envs.tasks import NUM_TASKS, TASK_GRID, block_xy, parse_tasks
+from xrobot.arm.envs.layout import PROPRIO_KEYS, StateLayout
+from xrobot.arm.envs.tasks import NUM_TASKS, TASK_GRID, block_xy, parse_tasks
 from xrobot.errors import XRobotError
 
 

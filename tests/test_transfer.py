@@ -7,7 +7,7 @@ import pytest
 
 from frozen import check_frozen
 from xrobot.errors import XRobotError
-from xrobot.transfer import RunDir, TransferConfig, evaluate_run, run_transfer
+from xrobot.arm.transfer import RunDir, TransferConfig, evaluate_run, run_transfer
 
 pytestmark = pytest.mark.sim
 
@@ -126,7 +126,7 @@ def test_the_source_target_task_joins_the_alignment_of_the_source_robot_only(tin
     plain, joined = metrics["phases"]["data"]["samples"], m["phases"]["data"]["samples"]
     assert joined["src_proxy"] == plain["src_proxy"] + plain["src_target"]
     assert joined["tgt_proxy"] == plain["tgt_proxy"] and joined["src_target"] == plain["src_target"]
-    from xrobot.align import check_alignment
+    from xrobot.methods.latent import check_alignment
 
     _, meta = check_alignment(run_cfg.out, {})
     assert meta["source_tasks"] == list(range(9)) and meta["proxy_tasks"] == [0, 1, 2, 3, 5, 6, 7, 8]
@@ -155,7 +155,7 @@ def test_evaluate_from_run_directory_alone(tiny_run, tmp_path):
 
 def test_diagnose_from_run_directory(tiny_run, capsys):
     from xrobot.cli import main
-    from xrobot.evaluate.diagnose import DIAGNOSIS_FILE, diagnose_run
+    from xrobot.arm.diagnose import DIAGNOSIS_FILE, diagnose_run
 
     cfg, _ = tiny_run
     diag = diagnose_run(cfg.out, steps=20)
@@ -175,7 +175,7 @@ def test_diagnose_from_run_directory(tiny_run, capsys):
 def test_diagnose_refuses_swapped_demo_files_and_a_single_source_demo(tiny_run, tmp_path):
     import shutil
 
-    from xrobot.evaluate.diagnose import diagnose_run
+    from xrobot.arm.diagnose import diagnose_run
 
     cfg, _ = tiny_run
     swapped = tmp_path / "swapped"
@@ -189,7 +189,7 @@ def test_diagnose_refuses_swapped_demo_files_and_a_single_source_demo(tiny_run, 
 
 
 def test_interrupted_run_says_so(tmp_path, monkeypatch, tiny_run):
-    import xrobot.align as align_pkg
+    import xrobot.methods.latent as align_pkg
 
     cfg, _ = tiny_run
 
@@ -215,7 +215,7 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
     import torch
 
     import xrobot.pipeline.run as pipeline_run
-    from xrobot.align import ALIGN_STATE_FILE
+    from xrobot.methods.latent import ALIGN_STATE_FILE
 
     cfg, _ = tiny_run
     again = TransferConfig(**{**cfg.__dict__, "out": str(tmp_path / "r"), "episodes": 1, "video": 0})
@@ -322,7 +322,7 @@ def test_baseline_and_ablation_runs(tiny_run, tmp_path, kwargs):
     res = evaluate_run(run.path, robot="UR5e", episodes=1, video=0, progress=False)
     assert len(res.episodes) == 1
     if kwargs.get("method") == "gama":
-        from xrobot.evaluate.diagnose import diagnose_run
+        from xrobot.arm.diagnose import diagnose_run
 
         with pytest.raises(XRobotError, match="GAMA run: it has no shared latent space.*valid methods: ours, ours-s"):
             diagnose_run(run.path)
@@ -384,8 +384,8 @@ def test_motion_anchor_targets_are_grip_site_motion_on_one_scale_and_the_gripper
     import numpy as np
 
     from xrobot.data.dataset import DemoArrays
-    from xrobot.envs.layout import ANCHOR_KEY, StateLayout
-    from xrobot.transfer import _shared_motion
+    from xrobot.arm.envs.layout import ANCHOR_KEY, StateLayout
+    from xrobot.arm.transfer import _shared_motion
 
     rng = np.random.default_rng(0)
 
@@ -419,7 +419,7 @@ def test_a_run_made_before_an_option_existed_is_the_same_run(tiny_run, tmp_path)
     import shutil
 
     from xrobot.pipeline import run_state
-    from xrobot.transfer import RobotDomain
+    from xrobot.arm.transfer import RobotDomain
 
     cfg, _ = tiny_run
     old = tmp_path / "old"

@@ -44,11 +44,13 @@ _META = "xrobot.option"
 
 
 def option(default: Any = dataclasses.MISSING, *, flag: str | None = None, metavar: str | None = None,
-           cli: bool = True, parse: str | None = None, default_factory: Any = dataclasses.MISSING):
+           cli: bool = True, parse: str | None = None, required: bool = False,
+           default_factory: Any = dataclasses.MISSING):
     """A dataclass field with CLI metadata: ``flag`` replaces the generated flag name, ``metavar``
     the value's placeholder, ``cli=False`` keeps the field out of the CLI (Python API only),
-    ``parse="str"`` passes the typed text to the config unparsed."""
-    meta = {_META: {"flag": flag, "metavar": metavar, "cli": cli, "parse": parse}}
+    ``parse="str"`` passes the typed text to the config unparsed, ``required`` makes the command
+    line name it (the Python API keeps the default)."""
+    meta = {_META: {"flag": flag, "metavar": metavar, "cli": cli, "parse": parse, "required": required}}
     if default_factory is not dataclasses.MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -76,7 +78,7 @@ def field_docs(cls: type) -> dict[str, str]:
 
 
 def _meta(f: dataclasses.Field) -> dict:
-    return f.metadata.get(_META, {"flag": None, "metavar": None, "cli": True, "parse": None})
+    return {"flag": None, "metavar": None, "cli": True, "parse": None, "required": False, **f.metadata.get(_META, {})}
 
 
 def option_flag(f: dataclasses.Field) -> str:
@@ -144,9 +146,14 @@ def add_options(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...
         if not meta["cli"] or f.name in skip:
             continue
         kind = _scalar_type(hints[f.name])
-        default = None if f.default is dataclasses.MISSING else f.default
+        if isinstance(f.default, bool) and bool in typing.get_args(hints[f.name]):
+            kind = bool  # ``bool | str``: the flag sets the bool; the API may pass the str
+        default = (f.default_factory() if f.default_factory is not dataclasses.MISSING  # type: ignore[misc]
+                   else None if f.default is dataclasses.MISSING else f.default)
         kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS,
-                                  "help": _help(docs.get(f.name, ""), default)}
+                                  "help": _help(docs.get(f.name, ""), None if meta["required"] else default)}
+        if meta["required"]:
+            kwargs["required"] = True
         if kind is bool:
             kwargs["action"] = "store_false" if f.default is True else "store_true"
         else:

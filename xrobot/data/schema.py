@@ -36,7 +36,7 @@ FILE_SEED = "seed"
 FILE_STATE_LAYOUT = "state_layout"
 FILE_OBJECT_LAYOUT = "state_layout_with_object"
 FILE_VERSION = "xrobot_version"
-FILE_MODEL_VERSION = "model_version"  # xrobot.envs.robots.MODEL_VERSION; absent = 1
+FILE_MODEL_VERSION = "model_version"  # xrobot.arm.envs.robots.MODEL_VERSION; absent = 1
 FILE_FORMAT = "xrobot_format"  # absent = 1
 # 1: float32 actions, no next_obs
 # 2: float64 actions, next_obs

@@ -10,7 +10,10 @@ it writes. The pipeline (:mod:`xrobot.pipeline`) knows methods only through this
     trained = method.train(training)              # -> Trained(model, save, policy_cls)
     policy = load_policy("run/checkpoint.pt")     # any method's checkpoint, by its kind
 
-A new method is one module that subclasses :class:`Method` and calls :func:`register_method`.
+A new method is one folder, ``xrobot/methods/<name>/``: its configuration (the one declaration of its
+options), model, training and checkpoint, and a ``method_<name>.py`` that subclasses :class:`Method`
+and calls :func:`register_method` (LeRobot's ``policies/<name>/``). Registering it as built-in is one
+line in :func:`_load_builtin`.
 """
 
 from __future__ import annotations
@@ -18,22 +21,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from xrobot.methods.base import Method, Trained
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.methods.base import Method, Trained
+from xrobot.methods.registry import REGISTRY as _REGISTRY, register_method
 
 __all__ = ["Method", "Trained", "register_method", "get_method", "method_names", "load_policy",
            "policy_from_run", "checkpoint_kind"]
-
-_REGISTRY: dict[str, Method] = {}
-
-
-def register_method(method: Method) -> Method:
-    """Add ``method`` to the registry under each of its :attr:`Method.names`."""
-    for name in method.names:
-        if name in _REGISTRY:
-            raise ValueError(f"method {name!r} is registered twice")
-        _REGISTRY[name] = method
-    return method
 
 
 def method_names() -> tuple[str, ...]:
@@ -60,7 +53,7 @@ def _by_kind(kind: Any) -> Method:
 
 def checkpoint_kind(path: str | Path) -> str:
     """The ``kind`` stored in the checkpoint at ``path``, refused unless a registered method writes it."""
-    from xrobot.align.checkpoint import read_payload
+    from xrobot.core.checkpoint import read_payload
 
     kind = read_payload(path).get("kind")
     try:
@@ -72,7 +65,7 @@ def checkpoint_kind(path: str | Path) -> str:
 def load_policy(path: str | Path, device: str = "cpu"):
     """Any registered method's checkpoint at ``path`` as a policy: ``.act(state, domain, task)``
     and ``.meta``, dispatched on the ``kind`` the file stores."""
-    from xrobot.align.checkpoint import read_payload
+    from xrobot.core.checkpoint import read_payload
 
     payload = read_payload(path)
     try:
@@ -95,9 +88,9 @@ def policy_from_run(run_dir: str | Path, device: str = "cpu"):
 
 
 def _load_builtin() -> None:
-    """Register the built-in methods on first use (their modules import torch)."""
+    """Register the built-in methods on first use: each ``method_<name>`` module registers itself
+    when imported, in this order (the paper's method, then its baselines, then calibration)."""
     if not _REGISTRY:
-        # each registers itself; in this order: the paper's method, then its baselines
-        import xrobot.methods.latent  # noqa: F401
-        import xrobot.methods.gama  # noqa: F401
-        import xrobot.methods.shared_features  # noqa: F401
+        import xrobot.methods.latent.method_latent  # noqa: F401
+        import xrobot.methods.gama.method_gama  # noqa: F401
+        import xrobot.methods.shared_features.method_shared_features  # noqa: F401

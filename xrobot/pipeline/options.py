@@ -1,6 +1,6 @@
 """The options every transfer run has, whatever its domain, each declared once.
 
-A domain's run config (``xrobot.transfer.TransferConfig``, ``maze.transfer.MazeTransferConfig``)
+A domain's run config (``xrobot.arm.transfer.TransferConfig``, ``maze.transfer.MazeTransferConfig``)
 inherits :class:`TrainingOptions` and :class:`RunOptions` and adds its own fields; where its
 default differs (the maze's method is ``ours``), it redeclares the field with the new default and
 keeps the docstring written here. The CLI is generated from the fields (:mod:`xrobot.options`).
@@ -33,7 +33,7 @@ class TrainingOptions:
     adv_form: str = "confusion"
     """The encoder's adversarial term: ``confusion`` (KL(uniform || q)), ``minimax`` (eq. 2
     verbatim, E[log q(d|z)]) or ``probability`` (App. A's last line verbatim, E[q(d|z)]); see
-    :mod:`xrobot.align.losses`."""
+    :mod:`xrobot.methods.latent.losses`."""
     bc_reduction: str = "mean"
     """L_BC over an action's dimensions: ``mean`` or ``sum`` (eq. 2's square of the action vector
     read as its squared norm, which weighs lambda against A times the mean)."""
@@ -48,7 +48,7 @@ class TrainingOptions:
     """Condition the discriminator (or the MMD) on the task id (paper B.3); ``--no-task-conditioning``
     is Table 5's "w/o task" column."""
     preset: str | None = "paper"
-    """Model and optimiser preset of :meth:`xrobot.align.AlignConfig.preset`: ``paper`` (Maze2D),
+    """Model and optimiser preset of :meth:`xrobot.methods.latent.AlignConfig.preset`: ``paper`` (Maze2D),
     ``maze-d`` or ``maze-mr``."""
     align_epochs: int | None = None
     """Alignment epochs (default: the preset's)."""

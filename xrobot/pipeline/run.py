@@ -32,7 +32,7 @@ __all__ = ["Domain", "DomainArrays", "Training", "run_pipeline", "run_name", "ru
 
 @dataclass
 class DomainArrays:
-    """A run's training data as :class:`xrobot.align.DomainData`: both domains' proxy tasks and the
+    """A run's training data as :class:`xrobot.core.data.DomainData`: both domains' proxy tasks and the
     source's target task, and each domain's state layout (``layouts``, keyed as the domain keys them)."""
 
     src_proxy: Any
@@ -188,7 +188,7 @@ def run_name(cfg: Any, readable: str, shown: tuple[str, ...], baseline: dict | N
 def check_run_options(cfg: Any, domain_cls: type[Domain]) -> "Method":
     """The checks every run config shares, made before anything is written; returns its method
     (refusing the options it does not take)."""
-    from xrobot.align.runtime import resolve_device
+    from xrobot.core.runtime import resolve_device
     from xrobot.methods import get_method
 
     method = get_method(cfg.method)
@@ -228,7 +228,7 @@ def check_evaluation_options(episodes: int, video: int | None, seed: int) -> Non
 
 def run_pipeline(cfg: Any, domain: Domain) -> dict:
     """One transfer run end to end on a validated ``cfg``; returns the metrics of ``metrics.json``."""
-    from xrobot.align.runtime import torch_threads
+    from xrobot.core.runtime import torch_threads
 
     with torch_threads(cfg.threads):
         return _run(cfg, domain)
@@ -236,8 +236,9 @@ def run_pipeline(cfg: Any, domain: Domain) -> dict:
 
 def _run(cfg: Any, domain: Domain) -> dict:
     from xrobot import __version__
-    from xrobot.align import fit_normalizers, load_checkpoint, read_alignment_meta
-    from xrobot.align.runtime import resolve_device, seed_everything
+    from xrobot.core.data import fit_normalizers
+    from xrobot.methods.latent import load_checkpoint, read_alignment_meta
+    from xrobot.core.runtime import resolve_device, seed_everything
     from xrobot.methods import get_method
 
     method = get_method(cfg.method)

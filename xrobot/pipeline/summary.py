@@ -77,7 +77,7 @@ def training_charts(metrics: dict) -> list[tuple[str, dict]]:
         if key == "disc_accuracy" and twin.get("disc_accuracy"):
             curves["disc_accuracy (lam=0 twin)"] = twin["disc_accuracy"]
         out.append((f"alignment: {title}", curves))
-    if "encoder_grad_bc" in align:  # what pulls on the encoder (xrobot.align.train.encoder_gradients)
+    if "encoder_grad_bc" in align:  # what pulls on the encoder (xrobot.methods.latent.training_latent.encoder_gradients)
         out.append(("alignment: the encoder's gradient norm from BC and from lambda * L_align (one batch per epoch)",
                     {k: align[k] for k in ("encoder_grad_bc", "encoder_grad_align")}))
         out.append(("alignment: mean latent-state norm", {"latent_norm": align["latent_norm"]}))

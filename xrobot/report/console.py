@@ -11,7 +11,7 @@ SHOWN = ("bc_loss", "adv_loss", "disc_accuracy")
 
 
 def epoch_progress(desc: str, enabled: bool = True) -> Callable[[dict], None]:
-    """A callback for xrobot.align's training loops (called with each epoch's row, which holds
+    """A callback for xrobot.methods.latent's training loops (called with each epoch's row, which holds
     ``epoch`` and ``epochs``): on a terminal one tqdm bar with the main losses, in a log (stderr
     not a terminal) one line per epoch."""
     state: dict = {"bar": None}
@@ -82,6 +82,6 @@ def format_rows(rows: Sequence[tuple[str, object]]) -> str:
 
 def outcome_text(outcomes: dict[str, int]) -> str:
     """``"17 success, 3 missed, 8 no_grasp"``: the non-zero counts of an evaluation's outcomes
-    (the robot's :data:`xrobot.evaluate.OUTCOMES` or the maze's :data:`maze.evaluate.OUTCOMES`),
+    (the robot's :data:`xrobot.arm.evaluate.OUTCOMES` or the maze's :data:`maze.evaluate.OUTCOMES`),
     in their order."""
     return ", ".join(f"{n} {name}" for name, n in outcomes.items() if n) or "none"

@@ -2,8 +2,8 @@
 
 For every run directory given, every evaluation it holds (the run's own in ``metrics.json`` and each
 re-evaluation in ``evaluations/*.json``, as ``xrobot evaluate`` writes them) with the episode
-measures of ``xrobot.evaluate`` becomes one row: robot, episodes, the count of each outcome
-(the evaluation's own outcome names, ``xrobot.evaluate.OUTCOMES``) and the median closest approach of the grip site to the cube centre
+measures of ``xrobot.arm.evaluate`` becomes one row: robot, episodes, the count of each outcome
+(the evaluation's own outcome names, ``xrobot.arm.evaluate.OUTCOMES``) and the median closest approach of the grip site to the cube centre
 (cm) over the successful and over the failed episodes, and where the failed ones were at that
 closest approach: the grip site's median height above the cube centre and median distance beside
 it, with the signed medians of its x and y offsets (cm; world frame, the robot's base at -x). A last row per robot pools all of them.

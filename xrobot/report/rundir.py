@@ -24,7 +24,7 @@ class RunDir:
         self.config = self.path / "config.json"
         self.status = self.path / "status.json"
         self.checkpoint = self.path / "checkpoint.pt"
-        self.aligned = self.path / "aligned.pt"  # xrobot.align.ALIGNED_FILE: the model as alignment left it
+        self.aligned = self.path / "aligned.pt"  # xrobot.methods.latent.ALIGNED_FILE: the model as alignment left it
         self.metrics = self.path / "metrics.json"
         self.videos = self.path / "videos"
         self.report = self.path / "report.html"
@@ -75,8 +75,8 @@ class RunDir:
         failed after alignment), its finished alignment to continue from (``aligned.pt``, loaded),
         or None with its interrupted alignment (``align_state.pt``) left for ``align`` to continue;
         either refused, naming the fields, if made with other options than ``align_cfg`` and
-        ``alignment`` (:func:`xrobot.align.resumable_alignment`). None for a new or finished run."""
-        from xrobot.align import ALIGN_STATE_FILE, resumable_alignment
+        ``alignment`` (:func:`xrobot.methods.latent.resumable_alignment`). None for a new or finished run."""
+        from xrobot.methods.latent import ALIGN_STATE_FILE, resumable_alignment
 
         if self.read_status().get("state") in (None, "complete"):
             return None

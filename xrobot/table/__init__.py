@@ -13,6 +13,3 @@ from xrobot.table.spec import (Family, Protocol, Table, Variant, get_family, get
 
 __all__ = ["Variant", "Protocol", "Table", "Family", "register_family", "register_table", "get_table", "get_family",
            "table_names", "Cell", "TableRun", "plan_table", "run_table", "BACKENDS", "write_table", "table_markdown"]
-
-# the robot's tables (xrobot's own family); the maze's register on `import maze.tables`
-import xrobot.table.robot  # noqa: E402,F401

@@ -105,11 +105,22 @@ def register_table(table: Table) -> Table:
     return table
 
 
+def _load_domains() -> None:
+    """Import every declared domain, which registers its tables and families (:mod:`xrobot.domains`)."""
+    from xrobot.domains import load_domains
+
+    load_domains()
+
+
 def table_names() -> tuple[str, ...]:
+    """Every registered table's name, the domains' included."""
+    _load_domains()
     return tuple(_TABLES)
 
 
 def get_table(name: str) -> Table:
+    """The table registered as ``name``; a one-line error listing the names otherwise."""
+    _load_domains()
     if name not in _TABLES:
         raise bad_choice("table", name, tuple(_TABLES))
     return _TABLES[name]

@@ -1,1 +1,0 @@
-"""Scripted demonstrators and the collection of their demonstrations."""

@@ -1,0 +1,114 @@
+"""The paper's method (``ours``, ``ours-s``): a latent space aligned on both domains' proxy tasks,
+then a common policy adapted on the source domain's target task (:mod:`xrobot.methods.latent`)."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from xrobot.methods.registry import register_method
+from xrobot.methods.base import Method, Trained, budget_overrides
+from xrobot.pipeline.options import TRAINING_OPTIONS
+
+__all__ = ["LatentMethod", "throughput"]
+
+
+class LatentMethod(Method):
+    """``ours`` (the decoder reads the latent action) and ``ours-s`` (it also reads the state)."""
+
+    names = ("ours", "ours-s")
+    accepts = frozenset(TRAINING_OPTIONS) | {"align_from", "anchor_weight", "action_anchor_weight",
+                                             "motion_anchor_weight", "align_on_source_target",
+                                             "compare_no_adv", "proxy_check_episodes", "proxy_check_goals"}
+
+    @property
+    def checkpoint_kind(self) -> str:
+        from xrobot.methods.latent.checkpoint_latent import CHECKPOINT_KIND
+
+        return CHECKPOINT_KIND
+    resumable = True
+
+    def training_config(self, cfg: Any, domain: Any, **overrides: Any):
+        from xrobot.methods.latent import AlignConfig
+
+        options = dict(method=cfg.method, lam=cfg.lam, seed=cfg.seed, device=cfg.device,
+                       task_conditioned_disc=cfg.task_conditioned_disc, use_bc=cfg.use_bc,
+                       align_loss=cfg.align_loss, adv_form=cfg.adv_form, bc_reduction=cfg.bc_reduction,
+                       disc_grad_penalty=cfg.disc_grad_penalty,
+                       anchor_weight=getattr(cfg, "anchor_weight", 0.0),
+                       # one latent-action anchor: the shared command's, or the grip-site motion's
+                       # (whose targets the domain's data carries as ``action_anchors``)
+                       action_anchor_weight=(getattr(cfg, "action_anchor_weight", 0.0)
+                                             or getattr(cfg, "motion_anchor_weight", 0.0)),
+                       max_steps_per_epoch=cfg.max_steps_per_epoch,
+                       min_steps_per_epoch=cfg.min_steps_per_epoch)
+        if cfg.tanh_latents:  # the preset's choice otherwise (Maze-D/MR's are bounded already)
+            options["tanh_components"] = True
+        if getattr(cfg, "latent_action_dim", None) is not None:
+            options["latent_action_dim"] = cfg.latent_action_dim
+        options.update(budget_overrides(cfg))
+        options.update(overrides)
+        return AlignConfig.preset(cfg.preset or domain.default_preset, **options).validate()
+
+    def train(self, training) -> Trained:
+        """Align on both domains' proxy tasks (or take the alignment a resumed run or
+        ``--align-from`` left: ``training.aligned``), then adapt on the source's target task. The
+        model as alignment left it is saved to ``aligned.pt`` for ``--align-from``."""
+        from xrobot import __version__
+        from xrobot.methods.latent import (ALIGN_STATE_FILE, LatentPolicyModel, adapt, align, alignment_phase,
+                                           resumed_alignment_record, reused_alignment_record, save_alignment,
+                                           save_checkpoint, saved_align_epochs)
+        from xrobot.core.checkpoint import LoadedPolicy
+
+        t, settings, data = training, training.settings, training.data
+        if t.aligned is None:
+            model = LatentPolicyModel([data.src_proxy.state_dim, data.tgt_proxy.state_dim],
+                                      [data.src_proxy.action_dim, data.tgt_proxy.action_dim],
+                                      t.domain.num_tasks, settings)
+            state = t.run.path / ALIGN_STATE_FILE  # per-epoch state: an interrupted run resumes from it
+            resumed_epochs = saved_align_epochs(state)
+            start = time.time()
+            hist = align(model, [data.src_proxy, data.tgt_proxy], settings, progress=t.progress("align"),
+                         state_file=state)
+            record = alignment_phase(hist, time.time() - start, resumed_epochs)
+            t.metrics["throughput"] = throughput(model, hist, t.device)
+            save_alignment(t.run.aligned, model, settings, t.normalizers, t.domain.alignment_meta(data.layouts),
+                           record, throughput=t.metrics["throughput"], xrobot_version=__version__)
+            state.unlink(missing_ok=True)  # aligned.pt holds everything the rest of the run needs
+        else:
+            model = t.aligned.model.to(t.device)
+            record = (reused_alignment_record(t.aligned, t.cfg.align_from) if t.cfg.align_from
+                      else resumed_alignment_record(t.aligned))
+            if "throughput" in t.aligned.meta:
+                t.metrics["throughput"] = t.aligned.meta["throughput"]
+        t.finish("align", record)
+        t.domain.after_alignment(t, model)
+        start = time.time()
+        hist = adapt(model, data.src_target, settings, progress=t.progress("adapt"))
+        t.finish("adapt", {"seconds": time.time() - start, "history": hist})
+        return Trained(model, save_checkpoint, LoadedPolicy)
+
+    def load(self, payload: dict, path: Any, device: str):
+        from xrobot.methods.latent import AlignConfig, LatentPolicyModel
+        from xrobot.core.checkpoint import LoadedPolicy
+        from xrobot.methods.latent.checkpoint_latent import FORMAT_VERSION
+        from xrobot.core.checkpoint import restore
+
+        return restore(payload, self.checkpoint_kind, FORMAT_VERSION, AlignConfig, LatentPolicyModel,
+                       LoadedPolicy, path, device)
+
+
+def throughput(model, align_history: dict, device) -> dict:
+    """Alignment samples/s beside the machine's float32 matmul rate, measured in the same run."""
+    from xrobot.methods.latent import matmul_gflops, training_flops_per_sample
+
+    sps = float(np.mean(align_history["samples_per_s"])) if align_history.get("samples_per_s") else 0.0
+    flops = training_flops_per_sample(model)
+    gflops = matmul_gflops(device)
+    return {"device": str(device), "align_samples_per_s": sps, "matmul_gflops": gflops,
+            "training_gflops": sps * flops / 1e9, "flops_per_sample": flops}
+
+
+register_method(LatentMethod())
