@@ -1,12 +1,15 @@
 """DESIGN.md's dependency rules, enforced.
 
-``xrobot.data`` and ``xrobot.methods.latent`` import no simulator and no ``maze``; nothing in ``xrobot``
-imports ``maze`` except the CLI's dispatch; reports take numbers (no models, no torch); scripts
-import the installed package and never patch ``sys.path``.
+The toolkit (``xrobot.core``) and ``xrobot.data`` import no simulator, no method, no domain and no
+``maze``; methods import no domain and no simulator; nothing in ``xrobot`` imports ``maze`` (domains
+plug in through entry points, :mod:`xrobot.domains`); reports take numbers (no models, no torch,
+not even inside a function); the first-party modules import each other without a circle; no module
+does work at import time beyond registrations (no import hooks, no classes defined inside
+functions); scripts import the installed package and never patch ``sys.path``.
 
 Each rule is checked statically (every import statement of every file, those inside functions
-included) and, where an import's side effects matter, in a fresh interpreter: importing any
-``xrobot.methods.latent`` module runs ``xrobot/methods/latent/__init__.py``, so only a real import shows what loads.
+included) and, where an import's side effects matter, in a fresh interpreter: importing a module
+runs its packages' ``__init__`` files too, so only a real import shows what loads.
 """
 
 from __future__ import annotations
@@ -17,15 +20,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 
 SIMULATORS = ("mujoco", "robosuite", "gymnasium", "gymnasium_robotics")
-# the Lift domain's simulator-side packages, which data and align must not reach into
-DOMAIN = ("xrobot.arm.envs", "xrobot.arm", "xrobot.arm.evaluate")
-PURE_BANNED = SIMULATORS + DOMAIN + ("maze",)
-REPORT_BANNED = ("torch", "xrobot.methods.latent.modeling_latent", "xrobot.methods.gama")
+# the domains: the robosuite arm (a package of xrobot) and the maze (a top-level package)
+DOMAINS = ("xrobot.arm", "maze")
+METHODS = ("xrobot.methods",)
+PURE_BANNED = SIMULATORS + DOMAINS + METHODS
+METHOD_BANNED = SIMULATORS + DOMAINS
+REPORT_BANNED = ("torch", "xrobot.methods", "xrobot.core.checkpoint", "xrobot.core.runtime")
 
 
 def _files(*parts: str) -> list[Path]:
@@ -166,39 +169,162 @@ def _describe_loaded(loaded: dict[str, list[str]]) -> list[str]:
     return out
 
 
-# --- xrobot.data and xrobot.methods.latent: arrays only --------------------------------------------------
+# --- the toolkit and xrobot.data: arrays only ------------------------------------------------
 
-def test_data_and_align_load_no_simulator_and_no_maze():
-    modules = _modules_of("xrobot.data", "xrobot.methods.latent")
-    assert "xrobot.data.hdf5" in modules and "xrobot.methods.latent.training_latent" in modules
+def test_toolkit_and_data_load_no_simulator_method_or_domain():
+    modules = _modules_of("xrobot.data", "xrobot.core")
+    assert "xrobot.data.hdf5" in modules and "xrobot.core.checkpoint" in modules
     bad = _describe_loaded(loaded_after_import(modules, PURE_BANNED))
-    assert not bad, "xrobot.data / xrobot.methods.latent must load no simulator and no maze:\n" + "\n".join(bad)
+    assert not bad, "xrobot.data / xrobot.core must load no simulator, method or domain:\n" + "\n".join(bad)
 
 
-def test_data_and_align_import_no_simulator_domain_or_maze():
-    bad = violations(_files("xrobot", "data") + _files("xrobot", "align"), PURE_BANNED)
-    assert not bad, "xrobot.data / xrobot.methods.latent must import no simulator, no Lift domain code and " \
-                    "no maze:\n" + "\n".join(bad)
+def test_toolkit_and_data_import_no_simulator_method_or_domain():
+    bad = violations(_files("xrobot", "data") + _files("xrobot", "core"), PURE_BANNED)
+    assert not bad, "xrobot.data / xrobot.core must import no simulator, no method and no domain:\n" + "\n".join(bad)
 
 
-# --- maze: only the CLI's dispatch --------------------------------------------------------------
+# --- methods: arrays and the toolkit, no domain -------------------------------------------------
 
-def test_only_the_cli_imports_maze():
-    files = [p for p in _files("xrobot") if _rel(p) != "xrobot/cli.py"]
-    bad = violations(files, ("maze",))
-    assert not bad, "only xrobot/cli.py may import maze:\n" + "\n".join(bad)
+def test_methods_import_no_domain_or_simulator():
+    files = _files("xrobot", "methods")
+    assert any(p.name == "method_latent.py" for p in files)
+    bad = violations(files, METHOD_BANNED)
+    assert not bad, "methods know arrays, not domains or simulators:\n" + "\n".join(bad)
+
+
+def test_methods_load_no_domain_or_simulator():
+    bad = _describe_loaded(loaded_after_import(_modules_of("xrobot.methods"), METHOD_BANNED))
+    assert not bad, "methods must load no domain and no simulator:\n" + "\n".join(bad)
+
+
+# --- maze: nothing in xrobot imports it ---------------------------------------------------------
+
+def test_nothing_in_xrobot_imports_maze():
+    bad = violations(_files("xrobot"), ("maze",))
+    assert not bad, "xrobot finds the maze domain by its entry point, never by name:\n" + "\n".join(bad)
+
+
+def test_every_domain_is_declared_as_an_entry_point():
+    from xrobot.domains import load_domains
+
+    text = (ROOT / "pyproject.toml").read_text()
+    assert '[project.entry-points."xrobot.domains"]' in text
+    for module in ("xrobot.arm.cli", "maze.cli"):
+        assert f'"{module}"' in text, module
+    assert [m.__name__ for m in load_domains()] == ["xrobot.arm.cli", "maze.cli"]
 
 
 # --- reports take numbers -----------------------------------------------------------------------
 
-def test_reports_import_no_models_baselines_or_torch():
+def test_reports_import_no_models_methods_or_torch():
     bad = violations(_files("xrobot", "report"), REPORT_BANNED)
     assert not bad, "xrobot.report takes numbers, not models:\n" + "\n".join(bad)
 
 
-def test_reports_load_no_models_baselines_or_torch():
+def test_reports_load_no_models_methods_or_torch():
     bad = _describe_loaded(loaded_after_import(_modules_of("xrobot.report"), REPORT_BANNED))
     assert not bad, "xrobot.report takes numbers, not models:\n" + "\n".join(bad)
+
+
+# --- no import circles ---------------------------------------------------------------------------
+
+def _first_party_modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in _files("xrobot") + _files("maze")}
+
+
+def _resolve(target: str, known: dict[str, Path]) -> str | None:
+    """The first-party module an import names: ``a.b.c`` is module ``a.b.c``, or ``a.b`` when ``c``
+    is a name inside it."""
+    while target and target not in known:
+        target = target.rpartition(".")[0]
+    return target or None
+
+
+def import_graph() -> dict[str, set[str]]:
+    """module -> the first-party modules its import statements name (function bodies included)."""
+    known = _first_party_modules()
+    graph: dict[str, set[str]] = {}
+    for name, path in known.items():
+        by_line: dict[int, set[str]] = {}
+        for line, module in imports(path):
+            by_line.setdefault(line, set()).add(_resolve(module, known))
+        edges = set()
+        for targets in by_line.values():
+            # ``from pkg import submodule`` names the submodule, not the package's other contents
+            edges |= {t for t in targets if t and not any(o.startswith(f"{t}.") for o in targets if o)}
+        graph[name] = edges - {name}
+    return graph
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycles():
+    graph = import_graph()
+    assert "xrobot.cli" in graph["xrobot.arm.cli"]  # the graph sees the domains' imports
+    cycles = import_cycles(graph)
+    assert not cycles, "import circles (break them with a registry or an entry point):\n" + "\n".join(
+        " <-> ".join(c) for c in cycles)
+
+
+def test_the_cycle_finder_finds_a_circle():
+    assert import_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert import_cycles({"a": {"b"}, "b": set()}) == []
+
+
+# --- no work at import time ---------------------------------------------------------------------
+
+def import_time_work(path: Path, source: str | None = None) -> list[str]:
+    """Import hooks (``sys.meta_path``, ``sys.path_hooks``) and classes defined inside functions."""
+    out = []
+    for node in ast.walk(_parse(path, source)):
+        if (isinstance(node, ast.Attribute) and node.attr in ("meta_path", "path_hooks")
+                and isinstance(node.value, ast.Name) and node.value.id == "sys"):
+            out.append(f"{_rel(path)}:{node.lineno} uses sys.{node.attr}")
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            out += [f"{_rel(path)}:{inner.lineno} defines class {inner.name} inside {node.name}()"
+                    for inner in ast.walk(node) if isinstance(inner, ast.ClassDef)]
+    return out
+
+
+def test_no_import_hooks_and_classes_at_module_level():
+    bad = [line for path in _files("xrobot") + _files("maze") for line in import_time_work(path)]
+    assert not bad, "no import-time work beyond registrations; classes at module level:\n" + "\n".join(bad)
+    probe = ROOT / "xrobot" / "probe.py"  # need not exist: the source is given
+    found = import_time_work(probe, "import sys\nsys.meta_path.insert(0, None)\ndef f():\n    class A: pass\n")
+    assert sorted(found) == ["xrobot/probe.py:2 uses sys.meta_path", "xrobot/probe.py:4 defines class A inside f()"]
 
 
 # --- scripts import the installed package -------------------------------------------------------
@@ -229,15 +355,15 @@ def test_scripts_never_patch_sys_path():
 
 def test_the_scans_see_every_form():
     probe = ROOT / "xrobot" / "data" / "probe.py"  # need not exist: the source is given
-    source = ("import mujoco.viewer\nfrom xrobot import envs\nfrom . import hdf5\n"
-              "from ..envs.tasks import block_xy\n"
+    source = ("import mujoco.viewer\nfrom xrobot.arm import envs\nfrom . import hdf5\n"
+              "from ..arm.envs.tasks import block_xy\n"
               "def f():\n    import maze.cli\n    importlib.import_module('robosuite')\n")
     found = [module for _, module in imports(probe, source)]
     for module in ("mujoco.viewer", "xrobot.arm.envs", "xrobot.data.hdf5", "xrobot.arm.envs.tasks.block_xy", "maze.cli",
                    "robosuite"):
         assert module in found, module
-    assert _matches("xrobot.arm.envs.layout", PURE_BANNED) == "xrobot.arm.envs"
-    assert _matches("xrobot.envsx", PURE_BANNED) is None
+    assert _matches("xrobot.arm.envs.layout", PURE_BANNED) == "xrobot.arm"
+    assert _matches("xrobot.armx", PURE_BANNED) is None
     assert import_chain("xrobot.data.dataset", ("h5py",))[-1].endswith("imports h5py")
     # a package's __init__ runs too: every xrobot.data module reaches h5py through xrobot/data/__init__.py
     assert import_chain("xrobot.data.schema", ("h5py",))[0].startswith("xrobot/data/__init__.py:")

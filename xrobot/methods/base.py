@@ -62,6 +62,12 @@ class Method:
         """Run the method's training phases on ``training`` (:class:`xrobot.pipeline.Training`)."""
         raise NotImplementedError
 
+    def unfinished_alignment(self, run: Any, settings: Any, alignment: dict, announce: bool = False) -> Any:
+        """For a rerun into ``run`` (:class:`xrobot.report.RunDir`) of a :attr:`resumable` method:
+        what an unfinished run there left to continue from (None: nothing, or an interrupted
+        alignment its training continues by itself)."""
+        return None
+
     def load(self, payload: dict, path: Any, device: str) -> Any:
         """Rebuild a policy from a checkpoint payload of :attr:`checkpoint_kind`."""
         raise NotImplementedError

@@ -251,7 +251,7 @@ def _run(cfg: Any, domain: Domain) -> dict:
         return json.loads(run.metrics.read_text())
     run.create()
     # an unfinished run here continues (checked before anything in the directory is overwritten)
-    resumed = (run.unfinished_alignment(settings, domain.alignment_key(), announce=cfg.progress)
+    resumed = (method.unfinished_alignment(run, settings, domain.alignment_key(), announce=cfg.progress)
                if method.resumable and not cfg.align_from else None)
     run.config.write_text(json.dumps({domain.config_key: asdict(cfg), "align": settings.to_dict(),
                                       **domain.config_record(), "xrobot_version": __version__}, indent=2))

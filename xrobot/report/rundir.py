@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -69,23 +68,6 @@ class RunDir:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(result, indent=2, default=_json_default))
         return out
-
-    def unfinished_alignment(self, align_cfg, alignment: dict, announce: bool = False):
-        """For a rerun into this directory: if it holds an unfinished run (interrupted, killed, or
-        failed after alignment), its finished alignment to continue from (``aligned.pt``, loaded),
-        or None with its interrupted alignment (``align_state.pt``) left for ``align`` to continue;
-        either refused, naming the fields, if made with other options than ``align_cfg`` and
-        ``alignment`` (:func:`xrobot.methods.latent.resumable_alignment`). None for a new or finished run."""
-        from xrobot.methods.latent import ALIGN_STATE_FILE, resumable_alignment
-
-        if self.read_status().get("state") in (None, "complete"):
-            return None
-        aligned = resumable_alignment(self.path, align_cfg, alignment)
-        what = ("its finished alignment (aligned.pt)" if aligned is not None else
-                "its interrupted alignment (align_state.pt)" if (self.path / ALIGN_STATE_FILE).exists() else None)
-        if announce and what:
-            print(f"continuing the unfinished run {self.path} from {what}", file=sys.stderr)
-        return aligned
 
 
 def _json_default(o):

@@ -90,6 +90,27 @@ class LatentMethod(Method):
         t.finish("adapt", {"seconds": time.time() - start, "history": hist})
         return Trained(model, save_checkpoint, LoadedPolicy)
 
+    def unfinished_alignment(self, run, settings, alignment: dict, announce: bool = False):
+        """If ``run`` holds an unfinished run (interrupted, killed, or failed after alignment), its
+        finished alignment to continue from (``aligned.pt``, loaded), or None with its interrupted
+        alignment (``align_state.pt``) left for ``align`` to continue; either refused, naming the
+        fields, if made with other options than ``settings`` and ``alignment``
+        (:func:`~xrobot.methods.latent.checkpoint_latent.resumable_alignment`). None for a new or
+        finished run."""
+        import sys
+
+        from xrobot.methods.latent.checkpoint_latent import resumable_alignment
+        from xrobot.methods.latent.state import ALIGN_STATE_FILE
+
+        if run.read_status().get("state") in (None, "complete"):
+            return None
+        aligned = resumable_alignment(run.path, settings, alignment)
+        what = ("its finished alignment (aligned.pt)" if aligned is not None else
+                "its interrupted alignment (align_state.pt)" if (run.path / ALIGN_STATE_FILE).exists() else None)
+        if announce and what:
+            print(f"continuing the unfinished run {run.path} from {what}", file=sys.stderr)
+        return aligned
+
     def load(self, payload: dict, path: Any, device: str):
         from xrobot.methods.latent import AlignConfig, LatentPolicyModel
         from xrobot.core.checkpoint import LoadedPolicy
