@@ -43,6 +43,7 @@ from maze.evaluate import evaluate_policy_on, proxy_check, spread_goals
 from maze.experts import default_walker
 from maze.settings import SOURCE, TARGET, get_maze, get_setting
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.methods.latent.configuration_latent import METHODS, LatentOptions
 from xrobot.options import option
 from xrobot.pipeline import (Domain, DomainArrays, RunOptions, TrainingOptions, check_run_options, run_name,
                              run_pipeline)
@@ -53,7 +54,7 @@ __all__ = ["MazeTransferConfig", "MazeDomain", "run_maze_transfer", "summary_row
 
 
 @dataclass
-class MazeTransferConfig(TrainingOptions, RunOptions):
+class MazeTransferConfig(TrainingOptions, LatentOptions, RunOptions):
     """Options of ``xrobot maze transfer``."""
 
     setting: str = "OA"
@@ -67,11 +68,11 @@ class MazeTransferConfig(TrainingOptions, RunOptions):
     expert_noise: float | None = option(None, metavar="STD")
     """DART action noise of the experts whose demos are used (and collected when missing), one
     value for both domains (default: each agent's, ``maze.collect.DEFAULT_ACTION_NOISE``)."""
-    proxy_check_episodes: int = option(10, metavar="N")
+    proxy_check_episodes: int = option(10, metavar="N", methods=METHODS)
     """Episodes per proxy goal and domain on which the model is rolled out as alignment left it,
     before adaptation (0: skip). It says whether the alignment's BC learnt the proxy tasks in each
     domain at all: a target task does not cross better than that."""
-    proxy_check_goals: int = option(3, metavar="K")
+    proxy_check_goals: int = option(3, metavar="K", methods=METHODS)
     """How many proxy goals that check runs on, spread over the proxy goal ids."""
     score: bool = True
     """Compute the alignment score (settings with a known correspondence)."""
@@ -79,7 +80,7 @@ class MazeTransferConfig(TrainingOptions, RunOptions):
     """Training steps of the alignment score's state decoder."""
     picture: bool = True
     """Draw the latent-space picture."""
-    compare_no_adv: bool = False
+    compare_no_adv: bool = option(False, methods=METHODS)
     """Also align a lam = 0 twin (same data and seed) for the picture's "without adversarial" panel
     and its alignment score (doubles the alignment time)."""
     embedding: str = "tsne"
@@ -179,7 +180,6 @@ class MazeDomain(Domain):
     """Two domains of one of the paper's maze settings (:mod:`maze.settings`), goals as tasks."""
 
     config_key = "maze_transfer"
-    method_options = ("compare_no_adv", "proxy_check_episodes", "proxy_check_goals")
 
     def __init__(self, cfg: MazeTransferConfig):
         super().__init__(cfg)

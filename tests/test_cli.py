@@ -26,6 +26,7 @@ def test_help_lists_commands():
 
 def test_quick_transfer_defaults_and_run_dir(monkeypatch):
     import xrobot.cli as cli
+    from xrobot.arm.cli import QUICK
     import xrobot.arm.transfer as transfer
 
     seen = {}
@@ -37,12 +38,12 @@ def test_quick_transfer_defaults_and_run_dir(monkeypatch):
     monkeypatch.setattr(transfer, "run_transfer", fake_run)
     assert cli.main(["transfer", "--quick", "--no-progress"]) == 0
     cfg = seen["cfg"]
-    assert cfg.demos == cli.QUICK["demos"] and cfg.episodes == cli.QUICK["episodes"]
+    assert cfg.demos == QUICK["demos"] and cfg.episodes == QUICK["episodes"]
     # the default recipe, at the quick values: a directory of its own
     assert cfg.recipe == "default" and cfg.method == "ours" and cfg.action_anchor_weight == 1.0
     assert cfg.out.startswith("runs/Sawyer-UR5e_default_task4_seed0_")
     assert cli.main(["transfer", "--quick", "--no-progress", "--episodes", "7"]) == 0
-    assert seen["cfg"].episodes == 7 and seen["cfg"].demos == cli.QUICK["demos"]  # a flag overrides --quick
+    assert seen["cfg"].episodes == 7 and seen["cfg"].demos == QUICK["demos"]  # a flag overrides --quick
     assert seen["cfg"].out != cfg.out
     assert seen["cfg"].recipe_overrides == ["align_epochs", "demos"]  # the recipe's values --quick replaced
 

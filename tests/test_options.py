@@ -138,12 +138,16 @@ def test_a_new_method_is_one_registration(tmp_path, monkeypatch):
 
     class Narrow(LatentMethod):
         names = ("ours-narrow",)
-        accepts = frozenset({"lam", "align_epochs"})
+        option_classes = ()  # none of its own: only the two shared options below
+        shared_options = frozenset({"lam", "align_epochs"})
+        run_options = frozenset()
 
         def training_config(self, cfg, domain, **overrides):
             return super().training_config(dataclasses.replace(cfg, method="ours"), domain, **overrides)
 
-    monkeypatch.setattr(methods, "_REGISTRY", dict(methods._REGISTRY))
+    from xrobot.methods import registry
+
+    monkeypatch.setattr(registry, "REGISTRY", dict(registry.REGISTRY))
     methods.method_names()  # the built-in ones first
     methods.register_method(Narrow())
     assert TransferConfig(method="ours-narrow", lam=0.1, out=str(tmp_path / "r")).validate()

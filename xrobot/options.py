@@ -37,7 +37,7 @@ from functools import lru_cache
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-__all__ = ["option", "field_docs", "add_options", "given_options", "non_default_options", "option_flag",
+__all__ = ["option", "option_methods", "field_docs", "add_options", "given_options", "non_default_options", "option_flag",
            "config_differences", "config_from_dict"]
 
 _META = "xrobot.option"
@@ -45,12 +45,14 @@ _META = "xrobot.option"
 
 def option(default: Any = dataclasses.MISSING, *, flag: str | None = None, metavar: str | None = None,
            cli: bool = True, parse: str | None = None, required: bool = False,
-           default_factory: Any = dataclasses.MISSING):
+           methods: tuple[str, ...] | None = None, default_factory: Any = dataclasses.MISSING):
     """A dataclass field with CLI metadata: ``flag`` replaces the generated flag name, ``metavar``
     the value's placeholder, ``cli=False`` keeps the field out of the CLI (Python API only),
     ``parse="str"`` passes the typed text to the config unparsed, ``required`` makes the command
-    line name it (the Python API keeps the default)."""
-    meta = {_META: {"flag": flag, "metavar": metavar, "cli": cli, "parse": parse, "required": required}}
+    line name it (the Python API keeps the default), ``methods`` names the only methods that take
+    a domain's option (any other given it is refused, :meth:`xrobot.methods.Method.check_options`)."""
+    meta = {_META: {"flag": flag, "metavar": metavar, "cli": cli, "parse": parse, "required": required,
+                    "methods": tuple(methods) if methods is not None else None}}
     if default_factory is not dataclasses.MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -78,7 +80,13 @@ def field_docs(cls: type) -> dict[str, str]:
 
 
 def _meta(f: dataclasses.Field) -> dict:
-    return {"flag": None, "metavar": None, "cli": True, "parse": None, "required": False, **f.metadata.get(_META, {})}
+    return {"flag": None, "metavar": None, "cli": True, "parse": None, "required": False, "methods": None,
+            **f.metadata.get(_META, {})}
+
+
+def option_methods(f: dataclasses.Field) -> tuple[str, ...] | None:
+    """The methods that take field ``f`` (:func:`option`'s ``methods``); None: not method-specific."""
+    return _meta(f)["methods"]
 
 
 def option_flag(f: dataclasses.Field) -> str:

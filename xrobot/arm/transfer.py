@@ -27,6 +27,7 @@ import numpy as np
 from xrobot.arm.envs.robots import MODEL_VERSION, check_controller, check_robot
 from xrobot.arm.envs.tasks import NUM_TASKS, check_task
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.methods.latent.configuration_latent import METHODS, AnchorOptions, LatentOptions
 from xrobot.options import option
 from xrobot.pipeline import (Domain, DomainArrays, RunOptions, TrainingOptions, check_run_options, run_name,
                              run_pipeline)
@@ -40,8 +41,10 @@ SOURCE, TARGET = 0, 1  # domain ids
 
 
 @dataclass
-class TransferConfig(TrainingOptions, RunOptions):
-    """Options of ``xrobot transfer``."""
+class TransferConfig(TrainingOptions, LatentOptions, AnchorOptions, RunOptions):
+    """Options of ``xrobot transfer``: the robot domain's own, and those it inherits from where they
+    are declared (every method's training options, the latent method's objective and anchors, the
+    run's data, evaluation and output)."""
 
     src: str = "Sawyer"
     """Source robot: the one with demonstrations of the target task."""
@@ -55,17 +58,7 @@ class TransferConfig(TrainingOptions, RunOptions):
     proxy_tasks_used: list[int] | None = option(None, flag="--proxy-tasks", metavar="TASKS", parse="str")
     """Proxy tasks used for alignment, e.g. ``0,8`` (default: all eight other tasks; fewer: paper
     Fig. 9-11)."""
-    anchor_weight: float = option(0.0, metavar="W")
-    """Weight of the shared-coordinates anchor (not in the paper; 0 is the paper's objective): the
-    first three latent components are pulled to the gripper's world position (``robot0_eef_pos``)
-    in both robots, standardised by statistics pooled over both robots' proxy-task demos (one map
-    for both, so equal positions get equal anchors)."""
-    action_anchor_weight: float = option(0.0, metavar="W")
-    """Weight of the shared-action anchor (not in the paper; 0 is the paper's objective): in both
-    phases the first latent-action components are pulled to the robot's own command, which both
-    robots share under OSC control (the world-frame position delta and the gripper command), so
-    equal commands get equal latent actions."""
-    motion_anchor_weight: float = option(0.0, metavar="W")
+    motion_anchor_weight: float = option(0.0, metavar="W", methods=METHODS)
     """Weight of the grip-site motion anchor (not in the paper; 0 is the paper's objective), the
     latent-action anchor for any controller: in both phases the first four latent-action
     components are pulled to what every robot measures alike, the grip site's world-frame
@@ -73,7 +66,7 @@ class TransferConfig(TrainingOptions, RunOptions):
     demos) and whether the gripper is closing (+1, else -1). Under joint control, where the
     robots share no command, each decoder learns on its proxy tasks to turn that motion into its
     own joints. Not with --action-anchor-weight (one anchor for the latent action)."""
-    align_on_source_target: bool = False
+    align_on_source_target: bool = option(False, methods=METHODS)
     """The source robot's target-task demos join the alignment's behavioural cloning beside both
     robots' proxy tasks (not in the paper, which aligns on proxy tasks only), so the source robot's
     encoder, the common policy and its decoder learn the target task together; the target robot
@@ -111,11 +104,8 @@ class TransferConfig(TrainingOptions, RunOptions):
             if self.target_task in self.proxy_tasks_used or not self.proxy_tasks_used:
                 raise XRobotError(f"--proxy-tasks {self.proxy_tasks_used} must be a non-empty subset of "
                                   f"the tasks other than the target task {self.target_task}")
-        for flag, weight in (("--anchor-weight", self.anchor_weight),
-                             ("--action-anchor-weight", self.action_anchor_weight),
-                             ("--motion-anchor-weight", self.motion_anchor_weight)):
-            if not weight >= 0:
-                raise XRobotError(f"{flag} must be >= 0, got {weight}")
+        if not self.motion_anchor_weight >= 0:  # the other weights: the method's config checks them
+            raise XRobotError(f"--motion-anchor-weight must be >= 0, got {self.motion_anchor_weight}")
         if self.action_anchor_weight > 0 and self.motion_anchor_weight > 0:
             raise XRobotError(f"--action-anchor-weight {self.action_anchor_weight} and --motion-anchor-weight "
                               f"{self.motion_anchor_weight}: both anchor the latent action; give one of them")
@@ -199,11 +189,16 @@ class RobotDomain(Domain):
     """Two robosuite robots lifting a block at one of nine positions (:mod:`xrobot.arm.envs`)."""
 
     config_key = "transfer"
-    method_options = ("anchor_weight", "action_anchor_weight", "motion_anchor_weight", "align_on_source_target")
 
     @property
     def num_tasks(self) -> int:
         return NUM_TASKS
+
+    def method_settings(self) -> dict:
+        """The grip-site motion anchor is the latent method's latent-action anchor (its targets, the
+        motion, are the data's ``action_anchors``)."""
+        weight = self.cfg.motion_anchor_weight
+        return {"action_anchor_weight": weight} if weight > 0 else {}
 
     def alignment_key(self) -> dict:
         c = self.cfg

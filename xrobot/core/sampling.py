@@ -6,7 +6,6 @@ import math
 from typing import Iterator
 
 import numpy as np
-import torch
 
 from xrobot.errors import XRobotError
 
@@ -29,6 +28,8 @@ class IndexStream:
     def state_dict(self) -> dict:
         """The current pass (permutation and position): with the generator's state, enough to
         continue the stream exactly (``xrobot.methods.latent.state``)."""
+        import torch  # torch only where tensors are made: configs import this module
+
         return {"perm": torch.from_numpy(self._perm.copy()), "pos": self._pos}
 
     def load_state_dict(self, state: dict) -> None:
@@ -65,11 +66,13 @@ def draw_batches(streams: list[IndexStream], steps: int) -> np.ndarray:
     return out
 
 
-def epoch_batches(streams: list[IndexStream], steps: int, device: torch.device,
-                  chunk: int = 1024) -> Iterator[torch.Tensor]:
+def epoch_batches(streams: list[IndexStream], steps: int, device: "torch.device",
+                  chunk: int = 1024) -> Iterator["torch.Tensor"]:
     """The ``steps`` batches of an epoch, one ``[len(streams), batch]`` index tensor on ``device``
     per step, drawn by :func:`draw_batches` and uploaded ``chunk`` steps at a time (memory stays
     bounded however long the epoch is)."""
+    import torch
+
     for first in range(0, steps, chunk):
         yield from torch.from_numpy(draw_batches(streams, min(chunk, steps - first))).to(device)
 

@@ -5,7 +5,7 @@ run's options into its training config, how it trains on a run's data and which 
 it writes. The pipeline (:mod:`xrobot.pipeline`) knows methods only through this interface::
 
     method = get_method("gama")                   # unknown name: one-line error listing the names
-    method.check_options(cfg)                     # an option it does not take: one-line error
+    method.check_options(cfg, governed_options(type(cfg)))   # an option it does not take: one-line error
     settings = method.training_config(cfg, domain)
     trained = method.train(training)              # -> Trained(model, save, policy_cls)
     policy = load_policy("run/checkpoint.pt")     # any method's checkpoint, by its kind
@@ -18,34 +18,37 @@ line in :func:`_load_builtin`.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.options import option_methods
 from xrobot.methods.base import Method, Trained
-from xrobot.methods.registry import REGISTRY as _REGISTRY, register_method
+from xrobot.methods import registry
+from xrobot.methods.registry import register_method
 
 __all__ = ["Method", "Trained", "register_method", "get_method", "method_names", "load_policy",
-           "policy_from_run", "checkpoint_kind"]
+           "policy_from_run", "checkpoint_kind", "governed_options"]
 
 
 def method_names() -> tuple[str, ...]:
     """Every registered method name, in registration order."""
     _load_builtin()
-    return tuple(_REGISTRY)
+    return tuple(registry.REGISTRY)
 
 
 def get_method(name: str) -> Method:
     """The method registered as ``name``; a one-line error listing the names otherwise."""
     _load_builtin()
-    if name not in _REGISTRY:
-        raise bad_choice("method", name, tuple(_REGISTRY))
-    return _REGISTRY[name]
+    if name not in registry.REGISTRY:
+        raise bad_choice("method", name, tuple(registry.REGISTRY))
+    return registry.REGISTRY[name]
 
 
 def _by_kind(kind: Any) -> Method:
     _load_builtin()
-    kinds = {m.checkpoint_kind: m for m in _REGISTRY.values()}
+    kinds = {m.checkpoint_kind: m for m in registry.REGISTRY.values()}
     if kind not in kinds:
         raise XRobotError(f"checkpoint kind {kind!r}; valid kinds: {', '.join(kinds)}")
     return kinds[kind]
@@ -87,10 +90,24 @@ def policy_from_run(run_dir: str | Path, device: str = "cpu"):
     return load_policy(run.checkpoint, device=device)
 
 
+def governed_options(cfg_cls: type) -> set[str]:
+    """The options of run config class ``cfg_cls`` that depend on the method: the shared training
+    options but ``method``, every registered method's own options and run options, and the
+    domain's options that name their methods."""
+    from xrobot.pipeline.options import TRAINING_OPTIONS
+
+    out = set(TRAINING_OPTIONS) - {"method"}
+    for name in method_names():
+        method = get_method(name)
+        out |= {f.name for cls in method.option_classes for f in dataclasses.fields(cls)} | method.run_options
+    out |= {f.name for f in dataclasses.fields(cfg_cls) if option_methods(f) is not None}
+    return out & {f.name for f in dataclasses.fields(cfg_cls)}
+
+
 def _load_builtin() -> None:
     """Register the built-in methods on first use: each ``method_<name>`` module registers itself
     when imported, in this order (the paper's method, then its baselines, then calibration)."""
-    if not _REGISTRY:
+    if not registry.REGISTRY:
         import xrobot.methods.latent.method_latent  # noqa: F401
         import xrobot.methods.gama.method_gama  # noqa: F401
         import xrobot.methods.shared_features.method_shared_features  # noqa: F401

@@ -5,16 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar
 
+import dataclasses
+
 from xrobot.errors import XRobotError
-from xrobot.options import non_default_options, option_flag
+from xrobot.options import non_default_options, option_flag, option_methods
 from xrobot.pipeline.options import TRAINING_OPTIONS
 
-__all__ = ["Method", "Trained", "METHOD_RUN_OPTIONS", "budget_overrides"]
-
-#: Run options (beside :data:`~xrobot.pipeline.options.TRAINING_OPTIONS`) that only some methods
-#: serve; a domain adds its own through ``Domain.method_options``.
-METHOD_RUN_OPTIONS = ("align_from", "anchor_weight", "action_anchor_weight", "motion_anchor_weight",
-                      "align_on_source_target")
+__all__ = ["Method", "Trained", "budget_overrides"]
 
 
 @dataclass
@@ -34,23 +31,37 @@ class Method:
 
     names: ClassVar[tuple[str, ...]] = ()
     """The names it is registered under (``--method``)."""
-    accepts: ClassVar[frozenset[str]] = frozenset()
-    """The method-dependent options (training options and :data:`METHOD_RUN_OPTIONS`) it takes;
-    any other given a non-default value is refused."""
+    option_classes: ClassVar[tuple[type, ...]] = ()
+    """The dataclasses that declare its own options (its objective): a run config inherits those its
+    domain offers, and the method takes every field of them."""
+    shared_options: ClassVar[frozenset[str]] = frozenset(TRAINING_OPTIONS) - {"method"}
+    """The options of :class:`~xrobot.pipeline.options.TrainingOptions` it takes (all by default)."""
+    run_options: ClassVar[frozenset[str]] = frozenset()
+    """Run options that only some methods serve and that it does (``align_from``: reusing an
+    alignment)."""
     checkpoint_kind: ClassVar[str] = ""
-    """The ``kind`` its checkpoints store; :func:`xrobot.methods.load_policy` dispatches on it."""
+    """The ``kind`` its checkpoints store; :func:`xrobot.methods.load_policy` dispatches on it (a
+    property that reads it from the method's checkpoint module, where it is declared)."""
     resumable: ClassVar[bool] = False
     """Whether its alignment is saved per epoch and as ``aligned.pt`` (resume, ``--align-from``)."""
 
-    def check_options(self, cfg: Any, extra: tuple[str, ...] = ()) -> None:
-        """Refuse, in one line naming the option and the method, any method-dependent option of
-        ``cfg`` (its training options, :data:`METHOD_RUN_OPTIONS` and ``extra``) that this method
-        does not accept and that was given a value other than its default."""
-        governed = set(TRAINING_OPTIONS) - {"method"} | set(METHOD_RUN_OPTIONS) | set(extra)
+    def accepts(self, cfg_cls: type) -> frozenset[str]:
+        """The options of run config class ``cfg_cls`` this method takes: the shared training
+        options it takes, the fields of its :attr:`option_classes`, its :attr:`run_options`, and the
+        domain's options whose ``methods`` (:func:`xrobot.options.option`) name it."""
+        own = {f.name for cls in self.option_classes for f in dataclasses.fields(cls)}
+        by_domain = {f.name for f in dataclasses.fields(cfg_cls) if set(option_methods(f) or ()) & set(self.names)}
+        return frozenset(self.shared_options | own | self.run_options | by_domain)
+
+    def check_options(self, cfg: Any, governed: set[str]) -> None:
+        """Refuse, in one line naming the option and the method, any of ``cfg``'s method-dependent
+        options ``governed`` (:func:`xrobot.methods.governed_options`) that this method does not take
+        and that was given a value other than its default."""
+        accepted = self.accepts(type(cfg))
         given = non_default_options(cfg, governed)
         fields = cfg.__dataclass_fields__
-        for name in sorted(set(given) - self.accepts):
-            takes = sorted(option_flag(fields[n]) for n in self.accepts if n in fields)
+        for name in sorted(set(given) - accepted):
+            takes = sorted(option_flag(fields[n]) for n in accepted if n in fields)
             raise XRobotError(f"{option_flag(fields[name])} ({name}={given[name]!r}) is not an option of "
                               f"method {cfg.method!r}; its options: {', '.join(takes)}")
 

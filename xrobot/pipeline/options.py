@@ -1,7 +1,9 @@
 """The options every transfer run has, whatever its domain, each declared once.
 
 A domain's run config (``xrobot.arm.transfer.TransferConfig``, ``maze.transfer.MazeTransferConfig``)
-inherits :class:`TrainingOptions` and :class:`RunOptions` and adds its own fields; where its
+inherits :class:`TrainingOptions` and :class:`RunOptions`, the option classes of the methods it
+offers (a method's objective is declared in its own configuration, e.g.
+:class:`xrobot.methods.latent.configuration_latent.LatentOptions`) and adds its own fields; where its
 default differs (the maze's method is ``ours``), it redeclares the field with the new default and
 keeps the docstring written here. The CLI is generated from the fields (:mod:`xrobot.options`).
 """
@@ -17,7 +19,8 @@ __all__ = ["TrainingOptions", "RunOptions", "TRAINING_OPTIONS"]
 
 @dataclass
 class TrainingOptions:
-    """What the method trains with: its name, its objective and its budget."""
+    """What every method trains with: its name, the alignment term's weight and its budget (each
+    method's own objective is declared in its configuration)."""
 
     method: str = "ours-s"
     """``ours`` (the decoder sees the latent action), ``ours-s`` (the decoder also sees the state) or
@@ -27,23 +30,9 @@ class TrainingOptions:
     lam: float = 0.5
     """Weight lambda of the alignment term (the adversarial one, or MMD^2 with ``--align-loss mmd``;
     paper: 0.5)."""
-    align_loss: str = "adversarial"
-    """``adversarial`` (the paper's discriminator) or ``mmd`` (squared MMD between the domains'
-    latent states, per task; no discriminator gradient)."""
-    adv_form: str = "confusion"
-    """The encoder's adversarial term: ``confusion`` (KL(uniform || q)), ``minimax`` (eq. 2
-    verbatim, E[log q(d|z)]) or ``probability`` (App. A's last line verbatim, E[q(d|z)]); see
-    :mod:`xrobot.methods.latent.losses`."""
-    bc_reduction: str = "mean"
-    """L_BC over an action's dimensions: ``mean`` or ``sum`` (eq. 2's square of the action vector
-    read as its squared norm, which weighs lambda against A times the mean)."""
     tanh_latents: bool = False
     """End the encoder and the common policy in tanh, so latent states and actions are bounded
     (the paper's Maze-D/MR architecture; those presets have it already)."""
-    disc_grad_penalty: float = option(0.0, metavar="GAMMA")
-    """Weight of an R1 gradient penalty on the discriminator (0: the paper's objective)."""
-    use_bc: bool = option(True, flag="--no-bc")
-    """Align with the BC term; ``--no-bc`` aligns with the alignment term alone (paper Table 4)."""
     task_conditioned_disc: bool = option(True, flag="--no-task-conditioning")
     """Condition the discriminator (or the MMD) on the task id (paper B.3); ``--no-task-conditioning``
     is Table 5's "w/o task" column."""

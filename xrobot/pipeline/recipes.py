@@ -21,12 +21,19 @@ from typing import Any, Callable
 
 from xrobot.errors import bad_choice
 
-__all__ = ["Recipe", "apply_recipe", "OBJECTIVE_OPTIONS"]
+__all__ = ["Recipe", "apply_recipe", "objective_options"]
 
-#: A recipe's values that belong to its method's objective: dropped when another method is chosen.
-OBJECTIVE_OPTIONS = ("method", "lam", "align_loss", "adv_form", "bc_reduction", "disc_grad_penalty", "use_bc",
-                     "task_conditioned_disc", "anchor_weight", "action_anchor_weight", "motion_anchor_weight",
-                     "align_on_source_target")
+
+
+def objective_options(cls: type) -> set[str]:
+    """A recipe's values that belong to its method's objective, dropped when another method is
+    chosen: the method, lambda, the task conditioning, and every option a method declares as its
+    own or a domain names the methods of (:func:`xrobot.methods.governed_options`, less the budget
+    and architecture options every method shares)."""
+    from xrobot.methods import governed_options
+    from xrobot.pipeline.options import TRAINING_OPTIONS
+
+    return {"method", "lam", "task_conditioned_disc"} | (governed_options(cls) - set(TRAINING_OPTIONS))
 
 
 @dataclass(frozen=True)
@@ -47,16 +54,16 @@ def apply_recipe(cls: type, recipes: dict[str, Recipe], name: str, given: dict[s
     (``--quick``) and ``given`` (the typed flags); an unknown name is a one-line error."""
     if name not in recipes:
         raise bad_choice("recipe", name, tuple(recipes))
-    from xrobot.methods import get_method, method_names
+    from xrobot.methods import get_method, governed_options, method_names
 
     chosen = {**(bundle or {}), **given}
     values = recipes[name].values(cls(**chosen))
     overridden = sorted(k for k, v in values.items() if k in chosen and chosen[k] != v)
     method = chosen.get("method", values.get("method", cls().method))
     if "method" in values and method != values["method"]:
-        values = {k: v for k, v in values.items() if k not in OBJECTIVE_OPTIONS}
+        values = {k: v for k, v in values.items() if k not in objective_options(cls)}
     if method in method_names():  # (an unknown method is refused by the config's validation)
         # (the method itself is the recipe's choice, whichever method's options list names it)
-        governed = {o for m in method_names() for o in get_method(m).accepts} - {"method"}
-        values = {k: v for k, v in values.items() if k not in governed or k in get_method(method).accepts}
+        accepted = get_method(method).accepts(cls)
+        values = {k: v for k, v in values.items() if k not in governed_options(cls) or k in accepted}
     return cls(**{**values, **chosen, "recipe": name, "recipe_overrides": overridden or None})

@@ -55,11 +55,14 @@ class Domain:
 
     config_key: ClassVar[str] = "transfer"
     """Key of the run config in ``config.json`` (and of the report's config section)."""
-    method_options: ClassVar[tuple[str, ...]] = ()
-    """The domain's own options that only some methods serve (refused by the others)."""
 
     def __init__(self, cfg: Any):
         self.cfg = cfg
+
+    def method_settings(self) -> dict[str, Any]:
+        """Values of the method's training config that the domain sets from its own options (the
+        robot's grip-site motion anchor is the latent method's latent-action anchor); none by default."""
+        return {}
 
     # -- what the run is about ------------------------------------------------------------------
     @property
@@ -189,10 +192,10 @@ def check_run_options(cfg: Any, domain_cls: type[Domain]) -> "Method":
     """The checks every run config shares, made before anything is written; returns its method
     (refusing the options it does not take)."""
     from xrobot.core.runtime import resolve_device
-    from xrobot.methods import get_method
+    from xrobot.methods import get_method, governed_options
 
     method = get_method(cfg.method)
-    method.check_options(cfg, domain_cls.method_options)
+    method.check_options(cfg, governed_options(type(cfg)))
     for name, value in vars(cfg).items():  # every number: finite (inf or 1e400 would train on NaN)
         if isinstance(value, float) and not math.isfinite(value):
             raise XRobotError(f"--{name.replace('_', '-')} must be a finite number, got {value}")

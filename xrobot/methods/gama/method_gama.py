@@ -18,7 +18,7 @@ class GamaMethod(Method):
     """GAMA's four phases (dynamics, source policy, maps, adaptation) through the same pipeline."""
 
     names = ("gama",)
-    accepts = frozenset({"lam", "task_conditioned_disc", "preset", "align_epochs", "adapt_epochs",
+    shared_options = frozenset({"lam", "task_conditioned_disc", "preset", "align_epochs", "adapt_epochs",
                          "max_steps_per_epoch", "min_steps_per_epoch", "lr", "batch_size", "width"})
 
     @property

@@ -6,18 +6,21 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from xrobot.methods.latent.losses import ADV_FORMS, BC_REDUCTIONS
 from xrobot.core.sampling import check_epoch_bounds
 from xrobot.errors import XRobotError, bad_choice
-from xrobot.options import config_from_dict
+from xrobot.options import config_from_dict, option
 from xrobot.options import config_differences  # re-exported: configs are compared where they are saved
 
-__all__ = ["AlignConfig", "config_differences", "ARCHITECTURE_FIELDS", "METHODS", "ACTIVATIONS", "ALIGN_LOSSES",
-           "ADV_FORMS", "DEVICES", "PRESETS"]
+__all__ = ["AlignConfig", "LatentOptions", "AnchorOptions", "config_differences", "ARCHITECTURE_FIELDS", "METHODS",
+           "ACTIVATIONS", "ALIGN_LOSSES", "ADV_FORMS", "BC_REDUCTIONS", "DEVICES", "PRESETS"]
 
 METHODS = ("ours", "ours-s")
 ACTIVATIONS = ("relu", "mish")
 ALIGN_LOSSES = ("adversarial", "mmd")
+#: The encoder's adversarial terms (see :func:`~xrobot.methods.latent.losses.adversarial_loss`).
+ADV_FORMS = ("confusion", "minimax", "probability")
+#: How L_BC reduces an action's squared error over its dimensions (:func:`~xrobot.methods.latent.losses.bc_loss`).
+BC_REDUCTIONS = ("mean", "sum")
 DEVICES = ("auto", "cpu", "cuda")
 PRESETS = ("paper", "maze-d", "maze-mr")
 #: Fields that shape the networks: a model and the config it is trained and saved with must agree.
@@ -27,11 +30,75 @@ ARCHITECTURE_FIELDS = ("method", "hidden", "enc_layers", "policy_layers", "dec_l
 
 
 @dataclass
-class AlignConfig:
+class LatentOptions:
+    """The latent method's objective: the options of ``ours`` and ``ours-s`` that a run of any domain
+    takes (flags of ``xrobot transfer`` and ``xrobot maze transfer``). Declared here once: the run
+    configs inherit them and :class:`AlignConfig` trains with them."""
+
+    align_loss: str = "adversarial"
+    """The distribution-matching term: ``"adversarial"`` (eq. 2, the paper) or ``"mmd"`` (squared
+    MMD between the domains' latents, multi-scale Gaussian kernel; see :mod:`xrobot.methods.latent.losses`).
+    With ``"mmd"`` the discriminator is still trained on detached latents, so ``disc_accuracy``
+    stays a diagnostic of alignment, but it gives the encoder no gradient."""
+
+    adv_form: str = "confusion"
+    """How the encoder fools the discriminator. ``"confusion"``: cross-entropy of q(.|z) to the
+    uniform distribution, minimal exactly when H(D|z) is maximal (eq. 1); ``"minimax"``: eq. (2)
+    literally, minimise E[log q(d|z)]; ``"probability"``: App. A's last line literally, minimise
+    E[q(d|z)]. See :mod:`xrobot.methods.latent.losses` for why confusion is the default."""
+
+    bc_reduction: str = "mean"
+    """How L_BC reduces an action's squared error over its dimensions: ``"mean"`` or ``"sum"``
+    (eq. (2)'s square of the action vector read as its squared norm; lambda then weighs the
+    adversarial term against A times the mean)."""
+
+    disc_grad_penalty: float = option(0.0, metavar="GAMMA")
+    """Weight gamma of a zero-centred gradient penalty on the discriminator, gamma/2 *
+    E||grad_z CE(q(.|z), d)||^2 (R1, Mescheder et al. 2018, for a domain classifier). 0 is the
+    paper's objective. A positive value keeps q smooth, so the encoder's adversarial gradient
+    cannot spike when q briefly separates the domains (maze/RESULTS.md, "The adversarial game
+    jumps; the R1 penalty steadies it")."""
+
+    use_bc: bool = option(True, flag="--no-bc")
+    """Train with the BC term; ``False`` is the adversarial-only ablation (paper Table 4)."""
+
+
+@dataclass
+class AnchorOptions:
+    """The latent method's anchors (not in the paper): options for a domain whose data carries
+    anchor targets, features every domain measures alike (the robot domain's gripper position and
+    its command or motion). Declared here once: the robot's run config inherits them."""
+
+    anchor_weight: float = option(0.0, metavar="W")
+    """Weight of the shared-coordinates anchor (not in the paper; 0 is the paper's objective). With
+    ``w > 0``, every domain's data carries *anchor features*, measured alike in every domain (the
+    robots' gripper position in the world frame, normalised by one shared map), and alignment adds
+    ``w * mean_d ||z_d[:, :K] - anchor_d||^2``: the first ``K`` latent components are those
+    features in every domain. Distribution matching alone leaves near-symmetries of the state
+    distributions unresolved (``xrobot diagnose`` finds the target gripper's position read out of
+    its latents off by centimetres); the anchor pins the coordinates they share. With
+    ``tanh_components`` the latents lie in (-1, 1), so anchors should too."""
+
+    action_anchor_weight: float = option(0.0, metavar="W")
+    """Weight of the shared-action anchor (not in the paper; 0 is the paper's objective). With
+    ``w > 0`` both phases add ``w * mean_d ||a_z_d[:, :K] - c_d||^2``: the first ``K``
+    latent-action components are each sample's anchor target ``c_d``, so every decoder reads it
+    where the common policy writes it. The targets are the data's ``action_anchors`` (a quantity
+    every domain measures alike, on one shared scale: the robot's grip-site motion), or, without
+    them, the actions themselves, which must then be the same kind of command, of one size, in
+    every domain (the robots' OSC position deltas, in the world frame both controllers share,
+    and the gripper command). The state anchor fixes where the target robot's
+    latent *state* lies; what it leaves is each decoder's own reading of the latent action, learnt
+    on its proxy tasks only (scripts/RESULTS.md, "The action anchor: a trade for ours-s")."""
+
+
+@dataclass
+class AlignConfig(LatentOptions, AnchorOptions):
     """Everything that defines a model and its two training phases.
 
     The defaults are the paper's Maze2D settings (App. C.3). A config is plain data: it is saved
-    inside every checkpoint (:meth:`to_dict`) and rebuilt from it (:meth:`from_dict`).
+    inside every checkpoint (:meth:`to_dict`) and rebuilt from it (:meth:`from_dict`). Its
+    objective's options are declared in :class:`LatentOptions` and :class:`AnchorOptions`.
     """
 
     method: str = "ours"
@@ -92,55 +159,6 @@ class AlignConfig:
     task_conditioned_disc: bool = True
     """Align per task (paper B.3): feed the task id (one-hot) to the discriminator, and with
     ``align_loss="mmd"`` compute the MMD per task present in the batch and average."""
-
-    use_bc: bool = True
-    """Train with the BC term; ``False`` is the adversarial-only ablation (paper Table 4)."""
-
-    align_loss: str = "adversarial"
-    """The distribution-matching term: ``"adversarial"`` (eq. 2, the paper) or ``"mmd"`` (squared
-    MMD between the domains' latents, multi-scale Gaussian kernel; see :mod:`xrobot.methods.latent.losses`).
-    With ``"mmd"`` the discriminator is still trained on detached latents, so ``disc_accuracy``
-    stays a diagnostic of alignment, but it gives the encoder no gradient."""
-
-    adv_form: str = "confusion"
-    """How the encoder fools the discriminator. ``"confusion"``: cross-entropy of q(.|z) to the
-    uniform distribution, minimal exactly when H(D|z) is maximal (eq. 1); ``"minimax"``: eq. (2)
-    literally, minimise E[log q(d|z)]; ``"probability"``: App. A's last line literally, minimise
-    E[q(d|z)]. See :mod:`xrobot.methods.latent.losses` for why confusion is the default."""
-
-    bc_reduction: str = "mean"
-    """How L_BC reduces an action's squared error over its dimensions: ``"mean"`` or ``"sum"``
-    (eq. (2)'s square of the action vector read as its squared norm; lambda then weighs the
-    adversarial term against A times the mean)."""
-
-    disc_grad_penalty: float = 0.0
-    """Weight gamma of a zero-centred gradient penalty on the discriminator, gamma/2 *
-    E||grad_z CE(q(.|z), d)||^2 (R1, Mescheder et al. 2018, for a domain classifier). 0 is the
-    paper's objective. A positive value keeps q smooth, so the encoder's adversarial gradient
-    cannot spike when q briefly separates the domains (maze/RESULTS.md, "The adversarial game
-    jumps; the R1 penalty steadies it")."""
-
-    anchor_weight: float = 0.0
-    """Weight of the shared-coordinates anchor (not in the paper; 0 is the paper's objective). With
-    ``w > 0``, every domain's data carries *anchor features*, measured alike in every domain (the
-    robots' gripper position in the world frame, normalised by one shared map), and alignment adds
-    ``w * mean_d ||z_d[:, :K] - anchor_d||^2``: the first ``K`` latent components are those
-    features in every domain. Distribution matching alone leaves near-symmetries of the state
-    distributions unresolved (``xrobot diagnose`` finds the target gripper's position read out of
-    its latents off by centimetres); the anchor pins the coordinates they share. With
-    ``tanh_components`` the latents lie in (-1, 1), so anchors should too."""
-
-    action_anchor_weight: float = 0.0
-    """Weight of the shared-action anchor (not in the paper; 0 is the paper's objective). With
-    ``w > 0`` both phases add ``w * mean_d ||a_z_d[:, :K] - c_d||^2``: the first ``K``
-    latent-action components are each sample's anchor target ``c_d``, so every decoder reads it
-    where the common policy writes it. The targets are the data's ``action_anchors`` (a quantity
-    every domain measures alike, on one shared scale: the robot's grip-site motion), or, without
-    them, the actions themselves, which must then be the same kind of command, of one size, in
-    every domain (the robots' OSC position deltas, in the world frame both controllers share,
-    and the gripper command). The state anchor fixes where the target robot's
-    latent *state* lies; what it leaves is each decoder's own reading of the latent action, learnt
-    on its proxy tasks only (scripts/RESULTS.md, "The action anchor: a trade for ours-s")."""
 
     seed: int = 0
     """Seed of weight initialisation (via seed_everything) and of batch sampling."""

@@ -75,20 +75,14 @@ import torch
 import torch.nn.functional as F
 
 from xrobot.errors import bad_choice
+from xrobot.methods.latent.configuration_latent import ADV_FORMS, BC_REDUCTIONS
 
 __all__ = ["ADV_FORMS", "BC_REDUCTIONS", "bc_loss", "adversarial_loss", "discriminator_loss", "input_gradient_penalty", "discriminator_accuracy",
            "latent_mmd", "mmd2", "MMD_BANDWIDTHS"]
 
-#: The encoder's adversarial terms (``AlignConfig.adv_form``).
-ADV_FORMS = ("confusion", "minimax", "probability")
-
 #: Gaussian bandwidths of the MMD kernel, as multiples of the mean pairwise squared distance:
 #: seven octaves, widest first (the kernel is computed from the widest by repeated squaring).
 MMD_BANDWIDTHS = tuple(4.0 / 2**i for i in range(7))
-
-
-#: How L_BC reduces an action's squared error over its dimensions (``AlignConfig.bc_reduction``).
-BC_REDUCTIONS = ("mean", "sum")
 
 
 def bc_loss(pred: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:

@@ -3,6 +3,7 @@ then a common policy adapted on the source domain's target task (:mod:`xrobot.me
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from xrobot.methods.registry import register_method
 from xrobot.methods.base import Method, Trained, budget_overrides
-from xrobot.pipeline.options import TRAINING_OPTIONS
+from xrobot.methods.latent.configuration_latent import METHODS, AnchorOptions, LatentOptions
 
 __all__ = ["LatentMethod", "throughput"]
 
@@ -18,35 +19,30 @@ __all__ = ["LatentMethod", "throughput"]
 class LatentMethod(Method):
     """``ours`` (the decoder reads the latent action) and ``ours-s`` (it also reads the state)."""
 
-    names = ("ours", "ours-s")
-    accepts = frozenset(TRAINING_OPTIONS) | {"align_from", "anchor_weight", "action_anchor_weight",
-                                             "motion_anchor_weight", "align_on_source_target",
-                                             "compare_no_adv", "proxy_check_episodes", "proxy_check_goals"}
+    names = METHODS
+    option_classes = (LatentOptions, AnchorOptions)
+    run_options = frozenset({"align_from"})
+    resumable = True
 
     @property
     def checkpoint_kind(self) -> str:
         from xrobot.methods.latent.checkpoint_latent import CHECKPOINT_KIND
 
         return CHECKPOINT_KIND
-    resumable = True
 
     def training_config(self, cfg: Any, domain: Any, **overrides: Any):
-        from xrobot.methods.latent import AlignConfig
+        from xrobot.methods.latent.configuration_latent import AlignConfig
 
-        options = dict(method=cfg.method, lam=cfg.lam, seed=cfg.seed, device=cfg.device,
-                       task_conditioned_disc=cfg.task_conditioned_disc, use_bc=cfg.use_bc,
-                       align_loss=cfg.align_loss, adv_form=cfg.adv_form, bc_reduction=cfg.bc_reduction,
-                       disc_grad_penalty=cfg.disc_grad_penalty,
-                       anchor_weight=getattr(cfg, "anchor_weight", 0.0),
-                       # one latent-action anchor: the shared command's, or the grip-site motion's
-                       # (whose targets the domain's data carries as ``action_anchors``)
-                       action_anchor_weight=(getattr(cfg, "action_anchor_weight", 0.0)
-                                             or getattr(cfg, "motion_anchor_weight", 0.0)),
-                       max_steps_per_epoch=cfg.max_steps_per_epoch,
-                       min_steps_per_epoch=cfg.min_steps_per_epoch)
+        # its own options by their one declaration (those the domain's run config offers)
+        options = {f.name: getattr(cfg, f.name) for cls in self.option_classes for f in dataclasses.fields(cls)
+                   if hasattr(cfg, f.name)}
+        options.update(method=cfg.method, lam=cfg.lam, seed=cfg.seed, device=cfg.device,
+                       task_conditioned_disc=cfg.task_conditioned_disc,
+                       max_steps_per_epoch=cfg.max_steps_per_epoch, min_steps_per_epoch=cfg.min_steps_per_epoch)
+        options.update(domain.method_settings())
         if cfg.tanh_latents:  # the preset's choice otherwise (Maze-D/MR's are bounded already)
             options["tanh_components"] = True
-        if getattr(cfg, "latent_action_dim", None) is not None:
+        if cfg.latent_action_dim is not None:
             options["latent_action_dim"] = cfg.latent_action_dim
         options.update(budget_overrides(cfg))
         options.update(overrides)

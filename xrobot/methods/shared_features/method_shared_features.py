@@ -19,7 +19,7 @@ class SharedFeaturesMethod(Method):
     """BC on features both robots measure alike; the robot domain under OSC control only."""
 
     names = ("shared-features",)
-    accepts = frozenset({"preset", "align_epochs", "adapt_epochs", "max_steps_per_epoch", "min_steps_per_epoch",
+    shared_options = frozenset({"preset", "align_epochs", "adapt_epochs", "max_steps_per_epoch", "min_steps_per_epoch",
                          "lr", "batch_size", "width"})
 
     @property
