@@ -175,7 +175,7 @@ def proxy_check(act, maze: str, domains: dict[str, int], goals: list[int], episo
     Run on the model as alignment left it, this asks whether the alignment phase's behavioural
     cloning learnt the proxy tasks at all, in each domain, before anything is transferred: the
     target task cannot cross better than the proxies it is aligned on were learnt (on Maze-D
-    medium at the CPU budget they were not, maze/RESULTS.md session 14). Returns per domain the
+    medium at the CPU budget they were not, docs/results-maze.md, "The proxy check"). Returns per domain the
     mean success rate and, per goal, its success rate and outcome counts."""
     out: dict = {"goals": list(goals), "episodes": episodes, "domains": {}}
     for name, d in domains.items():

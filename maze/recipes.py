@@ -2,7 +2,7 @@
 options.
 
 ``default``
-    Per setting and maze, the best configuration measured on its Table 2 row (``maze/RESULTS.md``,
+    Per setting and maze, the best configuration measured on its Table 2 row (``docs/results-maze.md``,
     "Recipes"): MMD in place of the discriminator, 30 x 500 alignment steps, 20 adaptation epochs of
     at least 500 steps, an R1 penalty on the (diagnostic) discriminator; ``ours`` on the Maze2D
     umaze rows, ``ours-s`` elsewhere; on Maze-D umaze the maze-d preset at width 256, on Maze-D

@@ -39,7 +39,7 @@ def _cmd_collect(args) -> int:
 
 
 #: ``--quick``: small values for a first run (the README's first command), chosen by measurement
-#: (scripts/RESULTS.md, "The quick run"); explicit flags override them.
+#: (docs/results-performance.md, "The quick run"); explicit flags override them.
 QUICK = {"demos": 30, "align_epochs": 30, "adapt_epochs": 20, "max_steps_per_epoch": 150,
          "min_steps_per_epoch": 30, "episodes": 10, "video": 1}
 

@@ -1,14 +1,14 @@
 """The robot's recipes (``xrobot transfer --recipe NAME``): named bundles of ``TransferConfig`` options.
 
 ``default``
-    The best configuration measured on Sawyer -> UR5e (``scripts/RESULTS.md``, "Recipes"): the
+    The best configuration measured on Sawyer -> UR5e (``docs/results-osc.md``, "The recipes"): the
     method without the adversarial term, its latent state's first components anchored to the
     gripper's world position and its latent action's first components to the robot's own command,
     which both robots share under OSC control. Joint-position control has no shared command (the
     action anchor is refused there); there the best measured configuration is the paper's
     ``ours-s`` with the MMD alignment term (lambda 0.5) at 100 demos per task, chosen on task 4
     over GAMA, the paper's method without the term, the state and grip-site motion anchors, a
-    narrow latent action and the source's target task in the alignment (``scripts/RESULTS.md``,
+    narrow latent action and the source's target task in the alignment (``docs/results-joint.md``,
     "Joint-position control at 100 demos").
 ``none``
     No bundle: the options given and, for the rest, the config's field defaults (the commands
@@ -20,7 +20,7 @@
     App. A's, the discriminator's probability of the true domain E[q(d | z)]: among the faithful
     readings (that, eq. (2)'s log form, the confusion form, bounded latents, L_BC summed over the
     action) it transferred best and kept the source robot's imitation where it was chosen
-    (``scripts/RESULTS.md``, "The paper's objective at 150 demos").
+    (``docs/results-paper.md``, "The paper's objective, read four ways, at 150 demos").
 """
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ PROTOCOLS = {p.name: p for p in (
                           "episodes per cell, four seeds x three target tasks (0, 4, 8)",
              {"demos": 100, "align_epochs": 25, "adapt_epochs": 20, "episodes": 30, "source_episodes": 20, "video": 1},
              (0, 1, 2, 3), 3),
-    Protocol("150-demos", "the ablations' scale of scripts/RESULTS.md: 150 demos per task and robot, 25 alignment and "
+    Protocol("150-demos", "the ablations' scale of docs/results-paper.md: 150 demos per task and robot, 25 alignment and "
                           "20 adaptation epochs, 30 zero-shot and 20 source episodes per cell, four seeds x three "
                           "target tasks (0, 4, 8)",
              {"demos": 150, "align_epochs": 25, "adapt_epochs": 20, "episodes": 30, "source_episodes": 20, "video": 1},

@@ -56,7 +56,7 @@ class LatentOptions:
     """Weight gamma of a zero-centred gradient penalty on the discriminator, gamma/2 *
     E||grad_z CE(q(.|z), d)||^2 (R1, Mescheder et al. 2018, for a domain classifier). 0 is the
     paper's objective. A positive value keeps q smooth, so the encoder's adversarial gradient
-    cannot spike when q briefly separates the domains (maze/RESULTS.md, "The adversarial game
+    cannot spike when q briefly separates the domains (docs/results-maze.md, "The adversarial game
     jumps; the R1 penalty steadies it")."""
 
     use_bc: bool = option(True, flag="--no-bc")
@@ -89,7 +89,7 @@ class AnchorOptions:
     every domain (the robots' OSC position deltas, in the world frame both controllers share,
     and the gripper command). The state anchor fixes where the target robot's
     latent *state* lies; what it leaves is each decoder's own reading of the latent action, learnt
-    on its proxy tasks only (scripts/RESULTS.md, "The action anchor: a trade for ours-s")."""
+    on its proxy tasks only (docs/results-osc.md, "The action anchor: a trade for ours-s")."""
 
 
 @dataclass
@@ -173,7 +173,7 @@ class AlignConfig(LatentOptions, AnchorOptions):
     """Floor on optimisation steps per epoch, in both phases: an epoch over less data becomes
     several passes. ``None``: one pass, the paper's epoch. The paper's epochs run over several times
     the data of a CPU-scale run, so at that scale its epoch counts are far fewer gradient steps, and
-    adaptation can sit on a loss plateau it leaves later (maze/RESULTS.md, "The adaptation was stuck,
+    adaptation can sit on a loss plateau it leaves later (docs/results-maze.md, "The adaptation was stuck,
     not the alignment"). With ``max_steps_per_epoch`` equal, every epoch is that long."""
 
     _PRESETS: ClassVar[dict[str, dict[str, Any]]] = {
