@@ -168,3 +168,36 @@ def test_a_recipe_keeps_only_its_budget_for_another_method():
     assert (cfg.demos, cfg.align_epochs) == (300, 25) and cfg.recipe_overrides == ["method"]
     cfg = TransferConfig.from_recipe("default", method="ours-s", lam=2.0).validate()
     assert (cfg.lam, cfg.anchor_weight, cfg.recipe_overrides) == (2.0, 0.0, ["lam", "method"])
+
+
+def test_a_latent_option_is_declared_once_and_reaches_every_place():
+    """Every option the latent method declares (LatentOptions, AnchorOptions) is, from that one
+    declaration, a flag of `xrobot transfer` with the declaration's docstring as help, a field of
+    the training config it trains with, taken by ``ours`` and refused by GAMA, naming the flag."""
+    import argparse
+
+    from xrobot.arm.transfer import RobotDomain, TransferConfig
+    from xrobot.methods import get_method, governed_options
+    from xrobot.methods.latent.configuration_latent import AlignConfig, AnchorOptions, LatentOptions
+    from xrobot.options import add_options, field_docs, option_flag
+
+    parser = argparse.ArgumentParser()
+    add_options(parser, TransferConfig)
+    helps = {a.dest: a.help for a in parser._actions}
+    align_fields = {f.name for f in dataclasses.fields(AlignConfig)}
+    changed = {"align_loss": "mmd", "adv_form": "minimax", "bc_reduction": "sum", "disc_grad_penalty": 1.0,
+               "use_bc": False, "anchor_weight": 2.0, "action_anchor_weight": 3.0}
+    for cls in (LatentOptions, AnchorOptions):
+        for f in dataclasses.fields(cls):
+            first_words = " ".join(field_docs(cls)[f.name].split()[:3])
+            assert first_words.replace("``", "") in " ".join(helps[f.name].split()), f.name
+            assert f.name in align_fields and f.name in governed_options(TransferConfig)
+            assert f.name in get_method("ours").accepts(TransferConfig)
+            assert f.name not in get_method("gama").accepts(TransferConfig)
+            cfg = TransferConfig(**{f.name: changed[f.name], "lam": 0.5})
+            settings = get_method("ours").training_config(cfg, RobotDomain(cfg))
+            assert getattr(settings, f.name) == changed[f.name], f.name
+            with pytest.raises(XRobotError, match=rf"^{option_flag(f)} \({f.name}=.* is not an option of method 'gama'"):
+                get_method("gama").check_options(TransferConfig(method="gama", **{f.name: changed[f.name]}),
+                                                 governed_options(TransferConfig))
+    assert set(changed) == {f.name for cls in (LatentOptions, AnchorOptions) for f in dataclasses.fields(cls)}

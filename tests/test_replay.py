@@ -30,7 +30,7 @@ def _replay(path):
     deviation from the stored states, steps)."""
     import robosuite
 
-    import xrobot.arm.envs  # noqa: F401  registers XLift with robosuite, nothing else
+    import xrobot.arm.envs.lift  # noqa: F401  registers XLift with robosuite, nothing else
 
     results = []
     with h5py.File(path, "r") as f:
@@ -63,8 +63,8 @@ def test_robosuite_replay_idiom_reproduces_every_demo(small_collection, sawyer_c
 
 def test_import_xrobot_envs_alone_registers_the_env():
     """robomimic's and robosuite's own code paths call robosuite.make(env_name) after importing
-    what the user imported: ``import xrobot.arm.envs`` must be enough, whichever of the two comes first."""
-    for order in ("import xrobot.arm.envs, robosuite", "import robosuite, xrobot.arm.envs"):
+    what the user imported: ``import xrobot.arm.envs.lift`` must be enough, whichever of the two comes first."""
+    for order in ("import xrobot.arm.envs.lift, robosuite", "import robosuite, xrobot.arm.envs.lift"):
         code = f"{order}; from robosuite.environments.base import REGISTERED_ENVS; print('XLift' in REGISTERED_ENVS)"
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
         assert out.stdout.strip().splitlines()[-1] == "True", out.stderr

@@ -103,7 +103,7 @@ def robosuite_kwargs(spec: EnvSpec) -> dict[str, Any]:
 
 def env_args(spec: EnvSpec) -> dict:
     """robomimic-style ``env_args``: rebuilds the env with ``robosuite.make(env_name, **env_kwargs)``
-    after ``import xrobot.arm.envs``; the ``xrobot`` entry rebuilds it with :func:`make_env`."""
+    after ``import xrobot.arm.envs.lift``; the ``xrobot`` entry rebuilds it with :func:`make_env`."""
     return {
         "env_name": "XLift",
         "type": 1,  # robomimic EnvType.ROBOSUITE_TYPE
