@@ -153,12 +153,12 @@ def test_killed_collection_resumes(tmp_path):
 @pytest.fixture
 def no_simulator(monkeypatch):
     """Fail the test if collection builds an environment."""
-    import xrobot.arm.collect as collect_mod
+    import xrobot.arm.envs.lift as lift  # collection builds its envs through lift.make_env
 
     def refuse(*args, **kwargs):
         raise AssertionError("a simulator was built before the refusal")
 
-    monkeypatch.setattr(collect_mod, "make_env", refuse)
+    monkeypatch.setattr(lift, "make_env", refuse)
 
 
 def _robomimic_file(path):

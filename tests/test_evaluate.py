@@ -38,9 +38,10 @@ def test_outcome_counts_cover_every_episode():
 def _expert_policy(monkeypatch, change):
     """A policy fn that runs the scripted expert on the env ``evaluate_policy`` builds (caught at
     ``make_env``), its action passed through ``change(expert, action)``."""
-    import xrobot.arm.evaluate as rollout
+    import xrobot.arm.envs.lift as lift  # evaluation builds its env through lift.make_env
     from xrobot.arm.experts import LiftExpert
-    from xrobot.arm.envs.lift import make_env
+
+    make_env = lift.make_env
 
     live = {}
 
@@ -57,7 +58,7 @@ def _expert_policy(monkeypatch, change):
         env.reset = reset_with_expert
         return env
 
-    monkeypatch.setattr(rollout, "make_env", make_and_watch)
+    monkeypatch.setattr(lift, "make_env", make_and_watch)
     return lambda state: change(live["expert"], live["expert"].act())
 
 

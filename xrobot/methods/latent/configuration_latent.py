@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 
 from xrobot.core.sampling import check_epoch_bounds
 from xrobot.errors import XRobotError, bad_choice
-from xrobot.options import config_from_dict, option
+from xrobot.options import config_from_dict, option, option_flag
 from xrobot.options import config_differences  # re-exported: configs are compared where they are saved
 
 __all__ = ["AlignConfig", "LatentOptions", "AnchorOptions", "config_differences", "ARCHITECTURE_FIELDS", "METHODS",
@@ -226,10 +226,10 @@ class AlignConfig(LatentOptions, AnchorOptions):
             raise XRobotError(f"lam must be >= 0, got {self.lam!r}")
         if not (isinstance(self.disc_grad_penalty, (int, float)) and self.disc_grad_penalty >= 0):
             raise XRobotError(f"disc_grad_penalty must be a number >= 0, got {self.disc_grad_penalty!r}")
-        if not (isinstance(self.anchor_weight, (int, float)) and self.anchor_weight >= 0):
-            raise XRobotError(f"anchor_weight must be a number >= 0, got {self.anchor_weight!r}")
-        if not (isinstance(self.action_anchor_weight, (int, float)) and self.action_anchor_weight >= 0):
-            raise XRobotError(f"action_anchor_weight must be a number >= 0, got {self.action_anchor_weight!r}")
+        for f in dataclasses.fields(AnchorOptions):  # named by their flags: the run configs share them
+            weight = getattr(self, f.name)
+            if not (isinstance(weight, (int, float)) and weight >= 0):
+                raise XRobotError(f"{option_flag(f)} must be >= 0, got {weight!r}")
         if not self.lr > 0:
             raise XRobotError(f"lr must be > 0, got {self.lr!r}")
         if not self.use_bc and self.lam == 0:
