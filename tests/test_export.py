@@ -222,11 +222,16 @@ def test_bad_requests_are_one_line_errors_before_anything_is_written(tmp_path):
         export(src, tmp_path / "x", videos="all")
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "keep.txt").write_text("mine")
-    with pytest.raises(XRobotError, match="is not empty; choose another --out or pass --overwrite"):
+    with pytest.raises(XRobotError, match="holds files that xrobot export did not write"):
         export(src, tmp_path / "full")
+    with pytest.raises(XRobotError, match="holds files that xrobot export did not write .'keep.txt'."):
+        export(src, tmp_path / "full", overwrite=True)  # --overwrite replaces an export, not the user's files
     assert (tmp_path / "full" / "keep.txt").read_text() == "mine"
-    export(src, tmp_path / "full", overwrite=True)
-    assert (tmp_path / "full" / "meta" / "info.json").exists() and not (tmp_path / "full" / "keep.txt").exists()
+    export(src, tmp_path / "ours")
+    with pytest.raises(XRobotError, match="is not empty .an earlier export.; choose another --out or pass --overwrite"):
+        export(src, tmp_path / "ours")
+    assert export(src, tmp_path / "ours", overwrite=True, max_episodes=1).episodes == 1
+    assert (tmp_path / "ours" / "meta" / "info.json").exists()
     with pytest.raises(XRobotError, match="does not exist"):
         export(tmp_path / "nope.hdf5", tmp_path / "y")
     no_freq = tmp_path / "nofreq" / "Sawyer_osc.hdf5"

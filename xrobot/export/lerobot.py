@@ -32,6 +32,7 @@ leaves them out (and says so), ``"only"`` exports just the demos that have one, 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -45,6 +46,7 @@ from xrobot.data import schema as S
 from xrobot.data.hdf5 import DemoFile
 from xrobot.data.layout import StateLayout
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.safeio import disk_error
 
 __all__ = ["CODEBASE_VERSION", "VIDEO_MODES", "ExportResult", "export_lerobot"]
 
@@ -243,12 +245,23 @@ def _video_path(path: Path, demo: str) -> Path:
 
 
 def _read_video(path: Path) -> tuple[list[np.ndarray], Fraction]:
+    """The frames and frame rate of ``path``; a truncated or damaged video is a one-line error."""
     import av
 
-    with av.open(str(path)) as c:
-        stream = c.streams.video[0]
-        rate = stream.average_rate or stream.guessed_rate
-        frames = [fr.to_ndarray(format="rgb24") for fr in c.decode(stream)]
+    try:
+        with av.open(str(path)) as c:
+            if not c.streams.video:
+                raise XRobotError(f"video {str(path)!r} has no video stream; remove it or use --videos none")
+            stream = c.streams.video[0]
+            rate = stream.average_rate or stream.guessed_rate
+            frames = [fr.to_ndarray(format="rgb24") for fr in c.decode(stream)]
+    except (av.error.FFmpegError, OSError, ValueError) as e:
+        if isinstance(e, XRobotError):
+            raise
+        raise XRobotError(f"video {str(path)!r} is damaged or truncated ({type(e).__name__}: {e}); "
+                          f"remove it or use --videos none") from None
+    if not frames or not rate:
+        raise XRobotError(f"video {str(path)!r} holds no frames (truncated?); remove it or use --videos none")
     return frames, Fraction(rate)
 
 
@@ -321,11 +334,95 @@ def _tasks_table(pa, texts: list[str]):
     return table.replace_schema_metadata({"pandas": json.dumps(meta)})
 
 
-def _check_out(out: Path, overwrite: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise XRobotError(f"--out {str(out)!r} exists and is not a directory; choose another --out")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise XRobotError(f"--out {str(out)!r} is not empty; choose another --out or pass --overwrite to replace it")
+#: The export's own manifest in its directory: what it wrote (``files``), from which demo file.
+#: A directory holding it is an export; ``--overwrite`` removes the files it lists and no other.
+MANIFEST = ".xrobot-export.json"
+#: The highest ``--fps`` taken (the maze's PointMaze, the fastest control clock, runs at 100).
+MAX_FPS = 1000
+
+
+def _manifest(out: Path) -> dict | None:
+    """``out``'s export manifest, or None if ``out`` holds none (a directory that is not ours)."""
+    from xrobot.safeio import read_json
+
+    if not (out / MANIFEST).is_file():
+        return None
+    return read_json(out / MANIFEST, what="export manifest")
+
+
+def _own_files(out: Path, manifest: dict) -> set[Path]:
+    """The files an export's manifest lists (and the manifest), each checked to lie inside ``out``."""
+    root = out.resolve()
+    files = {root / MANIFEST}
+    for rel in manifest.get("files", []):
+        target = (root / str(rel)).resolve()
+        if root not in target.parents:
+            raise XRobotError(f"export manifest {str(out / MANIFEST)!r} names {rel!r}, outside {str(out)!r}; "
+                              f"it is not an export's own; choose another --out")
+        files.add(target)
+    return files
+
+
+def _foreign_files(out: Path, manifest: dict | None) -> list[Path]:
+    """The files under ``out`` that no export wrote (all of them when ``out`` has no manifest)."""
+    own = _own_files(out, manifest) if manifest is not None else set()
+    return [p for p in sorted(out.resolve().rglob("*")) if not p.is_dir() and p not in own]
+
+
+def _check_out(out: Path, overwrite: bool, source: Path) -> None:
+    """Refuse an ``out`` that is not ours to write: a file, a path below a file, a directory
+    holding the demo file itself or any file an export did not write; an earlier export needs
+    ``overwrite``. The sibling ``OUT.partial`` must be absent, empty, or an export's own leftover."""
+    from xrobot.safeio import check_out_path
+
+    check_out_path("--out", out)
+    src = source.resolve()
+    if out.exists() and (out.resolve() == src.parent or out.resolve() in src.parents):
+        raise XRobotError(f"--out {str(out)!r} holds the demo file being exported ({str(source)!r}); "
+                          f"choose another --out")
+    if out.is_dir() and any(out.iterdir()):
+        manifest = _manifest(out)
+        foreign = _foreign_files(out, manifest)
+        if foreign:
+            rel = foreign[0].relative_to(out.resolve())
+            more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+            raise XRobotError(f"--out {str(out)!r} holds files that xrobot export did not write ({str(rel)!r}{more}); "
+                              f"choose another --out (--overwrite replaces only an earlier export)")
+        if not overwrite:
+            raise XRobotError(f"--out {str(out)!r} is not empty (an earlier export); choose another --out or "
+                              f"pass --overwrite to replace it")
+    tmp = out.with_name(out.name + ".partial")
+    if tmp.exists() or tmp.is_symlink():
+        if not tmp.is_dir() or tmp.is_symlink():
+            raise XRobotError(f"{str(tmp)!r}, where the export is written before it is moved to --out, exists "
+                              f"and is not a directory; move it away or choose another --out")
+        if any(tmp.iterdir()) and not (tmp / MANIFEST).is_file():
+            raise XRobotError(f"{str(tmp)!r}, where the export is written before it is moved to --out, holds "
+                              f"files that xrobot export did not write; move them away or choose another --out")
+
+
+def _remove_own(out: Path) -> None:
+    """Remove an earlier export's files from ``out`` (those its manifest lists), then the folders
+    they leave empty; anything else stays (:func:`_check_out` refused a directory holding more)."""
+    root = out.resolve()
+    files = _own_files(out, _manifest(out) or {})
+    for f in sorted(files - {root / MANIFEST}):  # the manifest last: a kill midway leaves it
+        with contextlib.suppress(FileNotFoundError):
+            f.unlink()
+    (root / MANIFEST).unlink(missing_ok=True)
+    for d in sorted((p for p in root.rglob("*") if p.is_dir()), key=lambda p: len(p.parts), reverse=True):
+        with contextlib.suppress(OSError):
+            d.rmdir()  # only an empty one
+
+
+def _write_manifest(tmp: Path, source: Path, complete: bool) -> None:
+    from xrobot import __version__
+    from xrobot.safeio import write_json
+
+    files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file() and p.name != MANIFEST)
+    write_json(tmp / MANIFEST, {"writer": "xrobot export", "format": f"lerobot {CODEBASE_VERSION}",
+                                "xrobot_version": __version__, "source_file": str(source.resolve()),
+                                "complete": complete, "files": files})
 
 
 def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos: str = "auto",
@@ -342,11 +439,14 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
         raise bad_choice("video mode", videos, VIDEO_MODES)
     if max_episodes is not None and (not isinstance(max_episodes, int) or max_episodes < 1):
         raise XRobotError(f"--max-episodes must be a positive integer, got {max_episodes!r}")
-    if fps is not None and (not isinstance(fps, int) or fps < 1):
-        raise XRobotError(f"--fps must be a positive integer, got {fps!r}")
+    if fps is not None and (not isinstance(fps, int) or isinstance(fps, bool) or not 1 <= fps <= MAX_FPS):
+        raise XRobotError(f"--fps must be an integer from 1 to {MAX_FPS} (frames per second), got {fps!r}")
     pa, pq = _pyarrow()
     path, out = Path(demo_file), Path(out)
-    _check_out(out, overwrite)
+    if not path.is_file():
+        raise XRobotError(f"demo file {str(path)!r} does not exist"
+                          f"{' (it is a directory)' if path.is_dir() else ''}; create it with `xrobot collect`")
+    _check_out(out, overwrite, path)
     notes: list[str] = []
     with DemoFile(path) as f:
         src = _source(f)
@@ -354,6 +454,9 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
         if not fps:
             raise XRobotError(f"{str(path)!r} records no control frequency (env_args "
                               f"{src.env_args.get('env_name', 'missing')!r}); pass --fps")
+        if not 1 <= fps <= MAX_FPS:
+            raise XRobotError(f"{str(path)!r} records a control frequency of {fps} Hz, outside 1 to {MAX_FPS}; "
+                              f"pass --fps")
         demos = f.demos()
         with_video = [d for d in demos if _video_path(path, d).is_file()]
         if videos == "only":
@@ -386,8 +489,13 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
 
         tmp = out.with_name(out.name + ".partial")
         if tmp.exists():
-            shutil.rmtree(tmp)
-        (tmp / "meta").mkdir(parents=True)
+            shutil.rmtree(tmp)  # empty, or an export's leftover (_check_out refused anything else)
+        try:
+            (tmp / "meta").mkdir(parents=True)
+            _write_manifest(tmp, path, complete=False)  # marks the folder ours from its first file on
+        except OSError as e:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise disk_error(f"the export {str(tmp)!r}", e) from None
         writer = _VideoWriter(tmp / VIDEO_PATH.format(video_key=video_key, chunk_index=0, file_index=0),
                               fps, *video_shape) if use_video else None
         data_file, data_rows, data_bytes, pending = 0, 0, 0, []
@@ -466,34 +574,46 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
             if writer is not None:
                 writer.close()
                 writer = None
-        except BaseException:
+        except BaseException as e:
             if writer is not None:
-                writer.container.close()
+                with contextlib.suppress(Exception):
+                    writer.container.close()
             shutil.rmtree(tmp, ignore_errors=True)
+            if isinstance(e, OSError) and not isinstance(e, XRobotError):
+                raise disk_error(f"the export {str(tmp)!r}", e) from None
             raise
         finally:
             bar.close()
 
-    (tmp / EPISODES_PATH).parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(pa.Table.from_pylist(episodes), tmp / EPISODES_PATH, compression="snappy")
-    pq.write_table(_tasks_table(pa, [texts[k] for k in tasks]), tmp / "meta" / "tasks.parquet")
-    lengths = [ep["length"] for ep in episodes]
-    stats = {key: _merge_stats([s[key] for s in all_stats], lengths) for key in all_stats[0] if key != video_key}
-    if video_key is not None:
-        stats[video_key] = _image_stats(video_hist, data_rows)
-    (tmp / "meta" / "stats.json").write_text(json.dumps(_jsonable(stats), indent=2))
-    info = {"codebase_version": CODEBASE_VERSION, "robot_type": src.robot_type,
-            "total_episodes": len(episodes), "total_frames": data_rows, "total_tasks": len(tasks),
-            "chunks_size": CHUNKS_SIZE, "data_files_size_in_mb": DATA_FILE_MB,
-            "video_files_size_in_mb": VIDEO_FILE_MB, "fps": fps, "splits": {"train": f"0:{len(episodes)}"},
-            "data_path": DATA_PATH, "video_path": VIDEO_PATH if use_video else None, "features": features,
-            "xrobot": {"source_file": path.name, "kind": src.kind, "controller": src.controller,
-                       "task_ids": tasks, "state_layout": json.loads(src.layout.to_json()),
-                       "environment_state_layout": json.loads(env_layout.to_json()) if extra else None,
-                       "env_args": src.env_args}}
-    (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4))
+    try:
+        (tmp / EPISODES_PATH).parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(pa.Table.from_pylist(episodes), tmp / EPISODES_PATH, compression="snappy")
+        pq.write_table(_tasks_table(pa, [texts[k] for k in tasks]), tmp / "meta" / "tasks.parquet")
+        lengths = [ep["length"] for ep in episodes]
+        stats = {key: _merge_stats([s[key] for s in all_stats], lengths) for key in all_stats[0] if key != video_key}
+        if video_key is not None:
+            stats[video_key] = _image_stats(video_hist, data_rows)
+        (tmp / "meta" / "stats.json").write_text(json.dumps(_jsonable(stats), indent=2))
+        info = {"codebase_version": CODEBASE_VERSION, "robot_type": src.robot_type,
+                "total_episodes": len(episodes), "total_frames": data_rows, "total_tasks": len(tasks),
+                "chunks_size": CHUNKS_SIZE, "data_files_size_in_mb": DATA_FILE_MB,
+                "video_files_size_in_mb": VIDEO_FILE_MB, "fps": fps, "splits": {"train": f"0:{len(episodes)}"},
+                "data_path": DATA_PATH, "video_path": VIDEO_PATH if use_video else None, "features": features,
+                "xrobot": {"source_file": path.name, "kind": src.kind, "controller": src.controller,
+                           "task_ids": tasks, "state_layout": json.loads(src.layout.to_json()),
+                           "environment_state_layout": json.loads(env_layout.to_json()) if extra else None,
+                           "env_args": src.env_args}}
+        (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4))
+        _write_manifest(tmp, path, complete=True)
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise disk_error(f"the export {str(tmp)!r}", e) from None
     if out.exists():
-        shutil.rmtree(out) if out.is_dir() else out.unlink()
-    os.replace(tmp, out)
+        _remove_own(out)  # an earlier export's files only (_check_out refused any other)
+    try:
+        os.replace(tmp, out)  # onto an absent or empty directory
+    except OSError:
+        raise XRobotError(f"--out {str(out)!r} gained files while the export ran; the export is left in "
+                          f"{str(tmp)!r}") from None
     return ExportResult(out, len(episodes), data_rows, len(tasks), fps, src.robot_type,
                         [video_key] if use_video else [], notes)

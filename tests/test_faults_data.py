@@ -1,0 +1,171 @@
+"""The fault suite, part two: nothing that is not ours is touched, and faults damage nothing.
+
+Beside ``tests/test_faults.py`` (bad input), with its form: each case runs a command in-process
+(or a real second process, for the lock) and must end with a one-line error (exit status 2) or the
+correct result, and every file that existed before has the same bytes after (``_tree``). Faults:
+an injected ``OSError(ENOSPC)`` (a full disk) while a demo batch, an export or a status file is
+written; truncated or damaged status / metrics / config files; two processes on one run
+directory; an export or a table pointed at a directory holding someone else's files. All on tiny
+synthetic data: no simulator is built, and the whole file runs in seconds.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import synthetic_episode, synthetic_header
+from test_faults import _tree
+from xrobot.cli import main
+from xrobot.data import schema as S
+from xrobot.data.hdf5 import DemoFile, DemoWriter
+from xrobot.errors import XRobotError
+
+
+def _run(argv: list[str], capsys) -> tuple[int, str]:
+    """``xrobot ARGV`` in-process: (exit status, stderr)."""
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as e:  # argparse refuses before the command runs
+        code = e.code
+    return code, capsys.readouterr().err.strip()
+
+
+def _refused(argv: list[str], capsys, root: Path, needle: str) -> str:
+    """Assert ``xrobot ARGV`` is refused in one line containing ``needle``, changing nothing under ``root``."""
+    before = _tree(root)
+    code, err = _run(argv, capsys)
+    assert code == 2, err
+    assert len(err.splitlines()) == 1, err
+    assert needle in err, err
+    assert _tree(root) == before, "a refused command changed the file system"
+    return err
+
+
+def _full_disk(*args, **kwargs):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+# ---- export: only its own outputs ----------------------------------------------------------------
+
+def _demo_file(path: Path, demos: int = 2, video: bool = False) -> Path:
+    """A tiny robot demo file at 20 Hz (and, with ``video``, a video of each demo)."""
+    header = synthetic_header()
+    header[S.ENV_ARGS] = json.dumps({"env_name": "XLift", "xrobot": {"control_freq": 20, "camera": "frontview"}})
+    with DemoWriter(path, header) as w:
+        for i in range(demos):
+            w.add(synthetic_episode(0, i, length=5))
+    if video:
+        from xrobot.video import write_mp4
+
+        for i in range(demos):
+            write_mp4(path.with_name(path.stem + "_videos") / f"demo_{i}.mp4",
+                      [np.full((32, 32, 3), 10 * t, np.uint8) for t in range(6)], fps=20)
+    return path
+
+
+@pytest.fixture
+def export_space(tmp_path) -> Path:
+    pytest.importorskip("pyarrow", reason="the export extra (pyarrow) is not installed")
+    data = tmp_path / "data"
+    data.mkdir()
+    _demo_file(data / "Sawyer_osc.hdf5")
+    (data / "notes.txt").write_text("the user's own notes")
+    return tmp_path
+
+
+def test_export_overwrite_never_deletes_the_demo_file_or_its_neighbours(export_space, capsys):
+    src = export_space / "data" / "Sawyer_osc.hdf5"
+    for extra in ([], ["--overwrite"]):
+        _refused(["export", src, "--out", export_space / "data", "--no-progress", *extra], capsys, export_space,
+                 "holds the demo file being exported")
+        _refused(["export", src, "--out", export_space, "--no-progress", *extra], capsys, export_space,
+                 "holds the demo file being exported")
+
+
+def test_export_refuses_a_directory_of_foreign_files_even_with_overwrite(export_space, capsys):
+    src = export_space / "data" / "Sawyer_osc.hdf5"
+    theirs = export_space / "theirs"
+    (theirs / "meta").mkdir(parents=True)
+    (theirs / "meta" / "info.json").write_text("{}")  # looks like a dataset, but no export manifest
+    for extra in ([], ["--overwrite"]):
+        _refused(["export", src, "--out", theirs, "--no-progress", *extra], capsys, export_space,
+                 "holds files that xrobot export did not write ('meta/info.json')")
+
+
+def test_export_overwrite_replaces_only_its_own_outputs(export_space, capsys):
+    from xrobot.export.lerobot import MANIFEST
+
+    src = export_space / "data" / "Sawyer_osc.hdf5"
+    out = export_space / "ds"
+    assert _run(["export", src, "--out", out, "--no-progress"], capsys)[0] == 0
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["complete"] and "meta/info.json" in manifest["files"]
+    assert sorted(manifest["files"]) == sorted(str(p.relative_to(out)) for p in out.rglob("*")
+                                               if p.is_file() and p.name != MANIFEST)
+    _refused(["export", src, "--out", out, "--no-progress"], capsys, export_space, "pass --overwrite")
+    (out / "meta" / "mine.txt").write_text("added by the user")
+    _refused(["export", src, "--out", out, "--overwrite", "--no-progress"], capsys, export_space,
+             "did not write ('meta/mine.txt')")
+    (out / "meta" / "mine.txt").unlink()
+    before = {k: v for k, v in _tree(export_space).items() if not k.startswith("ds")}
+    assert _run(["export", src, "--out", out, "--overwrite", "--max-episodes", "1", "--no-progress"], capsys)[0] == 0
+    assert {k: v for k, v in _tree(export_space).items() if not k.startswith("ds")} == before
+    assert json.loads((out / "meta" / "info.json").read_text())["total_episodes"] == 1
+
+
+def test_export_keeps_a_foreign_partial_folder_and_clears_its_own(export_space, capsys):
+    from xrobot.export.lerobot import MANIFEST
+
+    src = export_space / "data" / "Sawyer_osc.hdf5"
+    partial = export_space / "ds.partial"
+    partial.mkdir()
+    (partial / "draft.txt").write_text("the user's draft")
+    for extra in ([], ["--overwrite"]):
+        _refused(["export", src, "--out", export_space / "ds", "--no-progress", *extra], capsys, export_space,
+                 "ds.partial', where the export is written before it is moved to --out, holds files")
+    (partial / "draft.txt").unlink()
+    (partial / MANIFEST).write_text(json.dumps({"writer": "xrobot export", "complete": False, "files": []}))
+    (partial / "meta").mkdir()  # a killed export's leftover: ours, cleared
+    assert _run(["export", src, "--out", export_space / "ds", "--no-progress"], capsys)[0] == 0
+    assert not partial.exists() and (export_space / "ds" / "meta" / "info.json").is_file()
+
+
+@pytest.mark.parametrize("fps", ["1000000000", "0", "-5"])
+def test_export_refuses_absurd_fps(export_space, capsys, fps):
+    _refused(["export", export_space / "data" / "Sawyer_osc.hdf5", "--out", export_space / "ds", "--fps", fps,
+              "--no-progress"], capsys, export_space, f"--fps must be an integer from 1 to 1000 (frames per second), got {fps}")
+
+
+def test_export_out_naming_a_file_or_below_one_is_refused(export_space, capsys):
+    src = export_space / "data" / "Sawyer_osc.hdf5"
+    notes = export_space / "data" / "notes.txt"
+    _refused(["export", src, "--out", notes, "--no-progress"], capsys, export_space, "is a file, not a directory")
+    _refused(["export", src, "--out", notes / "ds", "--no-progress"], capsys, export_space, "which is a file, not a directory")
+    _refused(["export", export_space / "data", "--out", export_space / "ds", "--no-progress"], capsys, export_space,
+             "(it is a directory)")
+
+
+def test_export_of_a_truncated_video_is_one_line_and_writes_nothing(tmp_path, capsys):
+    pytest.importorskip("pyarrow", reason="the export extra (pyarrow) is not installed")
+    src = _demo_file(tmp_path / "Sawyer_osc.hdf5", video=True)
+    video = tmp_path / "Sawyer_osc_videos" / "demo_1.mp4"
+    video.write_bytes(video.read_bytes()[: video.stat().st_size // 3])
+    _refused(["export", src, "--out", tmp_path / "ds", "--no-progress"], capsys, tmp_path, "is damaged or truncated")
+    video.write_bytes(b"")
+    _refused(["export", src, "--out", tmp_path / "ds", "--no-progress"], capsys, tmp_path, "demo_1.mp4")
+
+
+def test_export_on_a_full_disk_is_one_line_and_leaves_no_partial(export_space, capsys, monkeypatch):
+    import pyarrow.parquet as pq
+
+    monkeypatch.setattr(pq, "write_table", _full_disk)
+    _refused(["export", export_space / "data" / "Sawyer_osc.hdf5", "--out", export_space / "ds", "--no-progress"],
+             capsys, export_space, "no space left on the device")

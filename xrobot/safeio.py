@@ -1,0 +1,175 @@
+"""Writing only what is ours, whole or not at all: the file-system rules every command shares.
+
+- :func:`write_json` / :func:`write_text_atomic`: a status, config or metrics file is written to a
+  temporary file in the same directory, flushed to disk and renamed over the old one, so a kill or
+  a full disk mid-write leaves the old file or the new one, never half of one.
+- :func:`read_json`: a damaged (empty, truncated, not JSON, or not the JSON type expected) file is
+  a one-line :class:`DamagedFileError` naming the file, never a ``JSONDecodeError`` traceback.
+- :class:`RunLock`: one process per run directory, an advisory ``flock`` on a lock file inside it,
+  held for the run's lifetime and released by the kernel when its holder dies (even by ``kill -9``).
+- :func:`check_out_path`: an output path must not name a file where a directory is wanted, nor lie
+  below a file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+from xrobot.errors import XRobotError
+
+__all__ = ["DamagedFileError", "LOCK_FILE", "RunLock", "check_out_path", "disk_error", "read_json",
+           "write_json", "write_text_atomic"]
+
+#: The lock file of a run directory (:class:`RunLock`); part of the run, never removed while held.
+LOCK_FILE = ".xrobot.lock"
+
+
+class DamagedFileError(XRobotError):
+    """A file of ours that cannot be read back (truncated, empty, not JSON, the wrong JSON type)."""
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _fsync_dir(directory: Path) -> None:
+    # the rename itself reaches the disk only with its directory
+    with contextlib.suppress(OSError):
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Replace ``path`` by ``text`` atomically: a temporary file beside it, fsync, ``os.replace``.
+    On any failure (a full disk included) the old file is left as it was and the temporary one
+    removed; the OSError propagates (:func:`disk_error` words it)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would make status files private
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
+def write_json(path: str | os.PathLike, value: Any, indent: int | None = 2,
+               default: Callable[[Any], Any] | None = None) -> Path:
+    """``value`` as JSON into ``path``, atomically (:func:`write_text_atomic`)."""
+    return write_text_atomic(path, json.dumps(value, indent=indent, default=default))
+
+
+def read_json(path: str | os.PathLike, expect: type | None = dict, what: str = "") -> Any:
+    """The JSON in ``path``; a damaged file (empty, truncated, not UTF-8 or JSON, or not of type
+    ``expect``) raises :class:`DamagedFileError`, one line naming the file. A missing file raises
+    FileNotFoundError as ``open`` does (the callers that allow one check first)."""
+    path = Path(path)
+    name = what or path.name
+    try:
+        value = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        why = "it is empty" if path.stat().st_size == 0 else f"not valid JSON: {getattr(e, 'msg', e)}"
+        raise DamagedFileError(f"{name} {str(path)!r} is damaged ({why}); rerun with --overwrite to "
+                               f"replace the run, or remove the file") from None
+    except IsADirectoryError:
+        raise DamagedFileError(f"{name} {str(path)!r} is a directory, not a JSON file") from None
+    if expect is not None and not isinstance(value, expect):
+        kind = {list: "a list", str: "a string", int: "a number", float: "a number", bool: "a boolean",
+                type(None): "null", dict: "an object"}.get(type(value), type(value).__name__)
+        raise DamagedFileError(f"{name} {str(path)!r} is damaged (it holds JSON {kind}, not "
+                               f"{'an object' if expect is dict else expect.__name__})")
+    return value
+
+
+def disk_error(what: str, e: OSError) -> XRobotError:
+    """A one-line error for an OSError while writing ``what`` (a full disk named as such)."""
+    if e.errno == errno.ENOSPC:
+        return XRobotError(f"no space left on the device while writing {what}; it was left as it was "
+                           f"before; free some space and rerun")
+    return XRobotError(f"cannot write {what}: {e.strerror or e}")
+
+
+def check_out_path(flag: str, path: str | os.PathLike, directory: bool = True) -> Path:
+    """Refuse (one line) an output ``path`` that lies below a file, or that is a file where a
+    directory is wanted (``directory``) or a directory where a file is wanted."""
+    path = Path(path)
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise XRobotError(f"{flag} {str(path)!r} lies below {str(parent)!r}, which is a file, not a "
+                                  f"directory; choose another {flag}")
+            break
+    if directory and path.exists() and not path.is_dir():
+        raise XRobotError(f"{flag} {str(path)!r} is a file, not a directory; choose another {flag}")
+    if not directory and path.is_dir():
+        raise XRobotError(f"{flag} {str(path)!r} is a directory, not a file; choose another {flag}")
+    return path
+
+
+class RunLock:
+    """One process per directory: an exclusive ``fcntl.flock`` on ``<dir>/.xrobot.lock``.
+
+    :meth:`acquire` refuses, in one line naming the holder's process id, while another process
+    holds it; the kernel releases it when the holder exits, however it ends, so a stale lock
+    file never blocks a rerun. The lock file stays in the directory (removing a held lock file
+    would let a third process lock a new one beside the holder)."""
+
+    def __init__(self, directory: str | os.PathLike, what: str = "run directory"):
+        self.directory = Path(directory)
+        self.path = self.directory / LOCK_FILE
+        self.what = what
+        self._fd: int | None = None
+
+    def acquire(self) -> "RunLock":
+        import fcntl
+
+        if self._fd is not None:
+            return self
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as e:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+            os.close(fd)
+            if e.errno in (errno.EAGAIN, errno.EACCES):
+                raise XRobotError(f"{self.what} {str(self.directory)!r} is in use by another process"
+                                  f"{' (pid ' + holder + ')' if holder else ''}; wait for it to end or stop it, "
+                                  f"then rerun") from None
+            raise
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the last descriptor releases the flock
+            self._fd = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def __enter__(self) -> "RunLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
