@@ -21,7 +21,6 @@ action alike: a shared latent action space, which the method does not enforce).
 
 from __future__ import annotations
 
-import json
 import os
 import time
 
@@ -32,6 +31,7 @@ from maze.settings import SOURCE, TARGET, available_settings, get_setting
 from xrobot.errors import XRobotError
 from xrobot.evaluate.diagnose import fit_latent_probe
 from xrobot.report import RunDir
+from xrobot.safeio import read_json, write_json
 
 __all__ = ["alignment_score", "action_transfer", "latent_picture", "diagnose_maze_run"]
 
@@ -188,7 +188,7 @@ def diagnose_maze_run(run_dir: str | os.PathLike, write: bool = True) -> dict:
     out = action_transfer(policy.model, policy.normalizers, s.key, demos.states, demos.actions,
                           meta["target_goal"])
     if write:
-        (run.path / "action_transfer.json").write_text(json.dumps(out, indent=2))
+        write_json(run.path / "action_transfer.json", out)
     return out
 
 
@@ -210,7 +210,7 @@ def proxy_check_table(runs: list[str | os.PathLike], goals: int = 3, episodes: i
     lines = ["| run | proxy goals | source: success per goal | source mean | target: success per goal "
              "| target mean | zero-shot, target goal |", "|---|---|---|---|---|---|---|"]
     for run in paths:
-        m = json.loads((run / "metrics.json").read_text())
+        m = read_json(run / "metrics.json", what="metrics.json")
         cfg = m["config"]
         picked = spread_goals([k for k in range(num_tasks(cfg["maze"])) if k != cfg["target_goal"]], goals)
         cells = []

@@ -169,3 +169,85 @@ def test_export_on_a_full_disk_is_one_line_and_leaves_no_partial(export_space, c
     monkeypatch.setattr(pq, "write_table", _full_disk)
     _refused(["export", export_space / "data" / "Sawyer_osc.hdf5", "--out", export_space / "ds", "--no-progress"],
              capsys, export_space, "no space left on the device")
+
+
+# ---- table: only its own directory; a damaged cell is reported, the others tabulated -------------
+
+TABLE = ["table", "table4", "--protocol", "quick", "--seeds", "0", "--settings", "O", "--device", "cpu"]
+
+
+def _complete_cells(out: Path, rate: float = 0.5) -> list[Path]:
+    """Write, for every cell of TABLE under ``out``, the files a finished cell leaves (its config as
+    the pipeline records it, status complete, metrics): a finished table without running one."""
+    import maze.tables  # noqa: F401
+    from dataclasses import asdict
+
+    from xrobot.methods import get_method
+    from xrobot.table import get_table, plan_table
+
+    run = plan_table(get_table("table4"), "quick", seeds=[0], out=out, device="cpu", rows=["O medium"])
+    dirs = []
+    for c in run.cells:
+        domain = run.family.domain(c.config)
+        settings = get_method(c.config.method).training_config(c.config, domain)
+        d = Path(c.config.out)
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps({domain.config_key: asdict(c.config), "align": settings.to_dict()}))
+        (d / "status.json").write_text(json.dumps({"state": "complete"}))
+        (d / "metrics.json").write_text(json.dumps({"success_rate": rate, "config": asdict(c.config)}))
+        dirs.append(d)
+    return dirs
+
+
+def test_table_refuses_a_directory_holding_the_users_files(tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "table.md").write_text("# my own notes\n")
+    for extra in ([], ["--report-only"]):
+        _refused([*TABLE, "--out", mine, *extra], capsys, tmp_path, "holds files that are not table 'table4''s ('table.md')")
+    _refused([*TABLE, "--out", mine / "table.md", "--report-only"], capsys, tmp_path, "is a file, not a directory")
+    _refused([*TABLE, "--out", mine / "table.md" / "t"], capsys, tmp_path, "which is a file, not a directory")
+
+
+def test_a_second_table_is_refused_in_a_finished_tables_directory(tmp_path, capsys):
+    out = tmp_path / "t4"
+    _complete_cells(out)
+    assert _run([*TABLE, "--out", out, "--report-only"], capsys)[0] == 0  # a table from before manifests: adopted
+    from xrobot.table.owner import TABLE_MANIFEST
+
+    assert json.loads((out / TABLE_MANIFEST).read_text())["table"] == "table4"
+    assert "Cells complete: 4/4" in (out / "table.md").read_text()
+    for other, needle in ((["table2", "--protocol", "quick", "--settings", "O", "--mazes", "umaze"],
+                           "holds table 'table4' (protocol 'quick'), not 'table2'"),
+                          (["table4", "--protocol", "cpu", "--settings", "O"], "made with other options (demos: run 2")):
+        for extra in ([], ["--report-only"]):
+            _refused(["table", *other, "--seeds", "0", "--device", "cpu", "--out", out, *extra], capsys, tmp_path,
+                     needle)
+
+
+def test_table_report_only_on_a_missing_directory_is_refused_not_created(tmp_path, capsys):
+    _refused([*TABLE, "--out", tmp_path / "nope", "--report-only"], capsys, tmp_path, "does not exist: there is no table")
+
+
+@pytest.mark.parametrize("flag, value", [("--targets", "3-1"), ("--seeds", "3-1"), ("--seeds", "0-100000000000")])
+def test_table_empty_or_huge_ranges_are_refused(tmp_path, capsys, flag, value):
+    argv = [a for a in TABLE if a not in ("--seeds", "0")] + [flag, value, "--out", tmp_path / "t"]
+    _refused(argv, capsys, tmp_path, f"{flag} '{value}': the range")
+
+
+@pytest.mark.parametrize("damage", ["status", "metrics", "config"])
+def test_a_table_reports_a_damaged_cell_and_tabulates_the_others(tmp_path, capsys, damage):
+    out = tmp_path / "t4"
+    cells = _complete_cells(out)
+    bad = cells[1] / f"{damage}.json"
+    bad.write_text(bad.read_text()[:7])  # a write cut short
+    before = {k: v for k, v in _tree(tmp_path).items() if not k.startswith("t4/table") and not k.startswith("t4/cells")
+              and not k.startswith("t4/.xrobot-table")}
+    code, err = _run([*TABLE, "--out", out, "--report-only"], capsys)
+    assert code == 0, err
+    assert "Traceback" not in err and "JSONDecodeError" not in err
+    text = (out / "table.md").read_text()
+    assert "Cells complete: 3/4" in text
+    assert f"{damage}.json" in text and "is damaged (not valid JSON" in text  # named among the failed cells
+    after = {k: v for k, v in _tree(tmp_path).items() if k in before}
+    assert after == before

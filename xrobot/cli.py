@@ -145,10 +145,9 @@ def _add_diagnose(sub) -> None:
 
 
 def _cmd_diagnose(args) -> int:
-    import json
-
     from xrobot.evaluate.diagnose import DIAGNOSIS_FILE, NEAR_CUBE, diagnose_run, summary_row
     from xrobot.report import RunDir
+    from xrobot.safeio import read_json
 
     fmt = lambda v, sign="+": "-" if v is None else " ".join(f"{x:{sign}.1f}" for x in v)
     print("| run | zero-shot success | target belief bias x y z (cm) | its RMSE (cm) | source floor RMSE "
@@ -158,7 +157,7 @@ def _cmd_diagnose(args) -> int:
         diag = diagnose_run(run_dir, demos=args.demos, seed=args.seed, steps=args.steps,
                             data_dir=args.data_dir)
         metrics = RunDir(run_dir).metrics
-        rate = json.loads(metrics.read_text()).get("success_rate") if metrics.exists() else None
+        rate = read_json(metrics, what="metrics.json").get("success_rate") if metrics.exists() else None
         row = summary_row(diag, rate)
         act = row["target_action_bias"]
         print(f"| {run_dir} | {'-' if rate is None else f'{rate:.2f}'} | {fmt(row['target_belief_bias_cm'])} | "

@@ -21,7 +21,6 @@ only: training never sees them (zero-shot), and the diagnosis skips them when th
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from typing import Callable
@@ -31,6 +30,7 @@ import numpy as np
 from xrobot.data.dataset import DemoArrays
 from xrobot.envs.layout import ANCHOR_KEY, OBJECT_KEYS
 from xrobot.errors import XRobotError
+from xrobot.safeio import write_json
 
 __all__ = ["NEAR_CUBE", "fit_latent_probe", "gripper_belief", "action_error", "diagnose_run",
            "summary_row", "DIAGNOSIS_FILE"]
@@ -227,7 +227,7 @@ def diagnose_run(run_dir: str | os.PathLike, demos: int = 100, seed: int = 0, st
            "near_cube_m": NEAR_CUBE, "demos_per_task": demos, "gripper_belief_cm": belief,
            "action_error": actions, "seconds": round(time.time() - t0, 1)}
     if write:
-        (run.path / DIAGNOSIS_FILE).write_text(json.dumps(out, indent=2))
+        write_json(run.path / DIAGNOSIS_FILE, out)
     return out
 
 

@@ -235,25 +235,35 @@ def run_pipeline(cfg: Any, domain: Domain) -> dict:
 
 
 def _run(cfg: Any, domain: Domain) -> dict:
-    from xrobot import __version__
-    from xrobot.align import fit_normalizers, load_checkpoint, read_alignment_meta
-    from xrobot.align.runtime import resolve_device, seed_everything
     from xrobot.methods import get_method
 
     method = get_method(cfg.method)
     settings = method.training_config(cfg, domain)
     domain.check_data()
     run = RunDir(cfg.out)
-    if _claim(run, cfg, settings, domain) == "complete":
+    # checked first without touching the directory, so that a refusal writes nothing
+    if _claim(run, cfg, settings, domain, clear=False) == "complete":
         print(f"{run.path} is already complete with these options: its results stand (--overwrite reruns it)",
               file=sys.stderr)
-        return json.loads(run.metrics.read_text())
+        return run.read_metrics()
     run.create()
+    # one process per run directory, for the run's lifetime (released however this process ends)
+    with run.lock():
+        if _claim(run, cfg, settings, domain) == "complete":  # another process finished it meanwhile
+            return run.read_metrics()
+        return _run_locked(cfg, domain, method, settings, run)
+
+
+def _run_locked(cfg: Any, domain: Domain, method: Any, settings: Any, run: RunDir) -> dict:
+    from xrobot import __version__
+    from xrobot.align import fit_normalizers, load_checkpoint, read_alignment_meta
+    from xrobot.align.runtime import resolve_device, seed_everything
+
     # an unfinished run here continues (checked before anything in the directory is overwritten)
     resumed = (run.unfinished_alignment(settings, domain.alignment_key(), announce=cfg.progress)
                if method.resumable and not cfg.align_from else None)
-    run.config.write_text(json.dumps({domain.config_key: asdict(cfg), "align": settings.to_dict(),
-                                      **domain.config_record(), "xrobot_version": __version__}, indent=2))
+    run.write_config({domain.config_key: asdict(cfg), "align": settings.to_dict(),
+                      **domain.config_record(), "xrobot_version": __version__})
     run.set_status("running", phases=[])
     metrics: dict = {**domain.metrics_header(), "config": asdict(cfg), "phases": {}, "xrobot_version": __version__}
     t = Training(cfg, domain, method, settings, run, metrics)
@@ -317,6 +327,7 @@ def _claim(run: RunDir, cfg: Any, settings: Any, domain: Domain, clear: bool = T
     ``"resume"`` (an unfinished run of the same options) or ``"complete"`` (a finished one); a
     directory that is not a run, or a run of other options without ``--overwrite``, is refused."""
     from xrobot.options import config_differences
+    from xrobot.safeio import DamagedFileError
 
     if run.is_empty():
         return "new"
@@ -324,9 +335,17 @@ def _claim(run: RunDir, cfg: Any, settings: Any, domain: Domain, clear: bool = T
         raise XRobotError(f"--out {str(run.path)!r} exists and is not an xrobot run directory (no config.json); "
                           f"choose another --out")
     try:
-        saved = json.loads(run.config.read_text())
-    except (OSError, ValueError) as e:
-        raise XRobotError(f"--out {str(run.path)!r}: its config.json is unreadable ({e}); choose another --out") from None
+        saved = run.read_config()  # a damaged or non-object config.json: one line naming it
+        state = run.read_status().get("state", "unknown")
+    except OSError as e:
+        raise XRobotError(f"--out {str(run.path)!r}: its config.json is unreadable ({e.strerror or e}); "
+                          f"choose another --out") from None
+    except DamagedFileError:
+        if not cfg.overwrite:
+            raise
+        if clear:  # a damaged run is replaced only when asked to, as any other
+            run.clear()
+        return "new"
     fresh = type(cfg)()  # the field defaults, for options an older run did not record
     defaults = {f: getattr(fresh, f) for f in cfg.__dataclass_fields__}
     labels = ("run", "now")
@@ -336,7 +355,6 @@ def _claim(run: RunDir, cfg: Any, settings: Any, domain: Domain, clear: bool = T
         # (a training field the run predates had its default then)
         diff = config_differences(settings.to_dict(), saved.get("align", {}), defaults=type(settings)().to_dict(),
                                   ignore=("device",), labels=labels)
-    state = run.read_status().get("state", "unknown")
     if cfg.overwrite:
         if clear:
             run.clear()

@@ -188,6 +188,6 @@ figure{{display:inline-block;margin:4px}} figcaption{{font-size:12px;text-align:
 <h2>Rollouts ({len(videos)} videos)</h2><div>{"".join(videos) or "<p>no videos recorded</p>"}</div>
 <h2>Configuration</h2><pre>{html.escape(json.dumps(config, indent=2))}</pre>
 </body></html>"""
-    path = run_dir / "report.html"
-    path.write_text(doc)
-    return path
+    from xrobot.safeio import write_text_atomic
+
+    return write_text_atomic(run_dir / "report.html", doc)

@@ -22,12 +22,12 @@ Evaluations made before the measures existed are skipped, and counted.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from xrobot.errors import XRobotError
+from xrobot.safeio import read_json
 
 __all__ = ["evaluations", "outcome_tables"]
 
@@ -40,11 +40,11 @@ def evaluations(run_dir: Path) -> list[tuple[str, dict]]:
     found: dict[tuple, tuple[str, dict]] = {}
     metrics = run_dir / "metrics.json"
     if metrics.exists():
-        ev = json.loads(metrics.read_text()).get("evaluation")
+        ev = read_json(metrics, what="metrics.json").get("evaluation")
         if ev and ev.get("episodes"):
             found[_episodes_key(ev)] = ("run", ev)
     for path in sorted((run_dir / "evaluations").glob("*.json")):
-        ev = json.loads(path.read_text())
+        ev = read_json(path, what="evaluation")
         if ev.get("episodes"):
             found.pop(_episodes_key(ev), None)  # re-inserted last: the newer evaluation's place
             found[_episodes_key(ev)] = (path.stem, ev)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -12,6 +11,7 @@ import numpy as np
 
 from xrobot.options import config_differences  # re-exported: the tables use it from here
 from xrobot.errors import XRobotError
+from xrobot.safeio import LOCK_FILE, RunLock, read_json, write_json
 
 __all__ = ["RunDir", "config_differences"]
 
@@ -34,7 +34,9 @@ class RunDir:
                  "report.html", "latent.svg", "diagnosis.json", "action_transfer.json", "videos", "evaluations")
 
     def is_empty(self) -> bool:
-        return not self.path.exists() or (self.path.is_dir() and not any(self.path.iterdir()))
+        """Absent, or empty but for its lock file (a new run that stopped before its config)."""
+        return not self.path.exists() or (self.path.is_dir() and
+                                          all(p.name == LOCK_FILE for p in self.path.iterdir()))
 
     def clear(self) -> None:
         """Remove the run's own files (:data:`RUN_FILES`), nothing else of the directory."""
@@ -54,21 +56,37 @@ class RunDir:
             raise XRobotError(f"cannot create run directory {str(self.path)!r}: {e.strerror}") from None
         return self
 
+    # status, config and metrics are written atomically (xrobot.safeio.write_json): a kill or a
+    # full disk mid-write leaves the old file whole, never an empty or half one
     def set_status(self, state: str, **extra) -> None:
-        self.status.write_text(json.dumps({"state": state, "time": time.time(), **extra}, indent=2))
+        write_json(self.status, {"state": state, "time": time.time(), **extra})
+
+    def write_config(self, config: dict) -> None:
+        write_json(self.config, config)
 
     def write_metrics(self, metrics: dict) -> None:
-        self.metrics.write_text(json.dumps(metrics, indent=2, default=_json_default))
+        write_json(self.metrics, metrics, default=_json_default)
 
     def read_status(self) -> dict:
-        return json.loads(self.status.read_text()) if self.status.exists() else {}
+        """The run's status (``{}`` before it has one); a damaged status.json is a one-line
+        :class:`xrobot.safeio.DamagedFileError` naming it."""
+        return read_json(self.status, what="status.json") if self.status.exists() else {}
+
+    def read_config(self) -> dict:
+        return read_json(self.config, what="config.json")
+
+    def read_metrics(self) -> dict:
+        return read_json(self.metrics, what="metrics.json")
 
     def write_evaluation(self, name: str, result: dict) -> Path:
         """``evaluations/<name>.json``: a re-evaluation's result, beside its videos."""
         out = self.path / "evaluations" / f"{name}.json"
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=2, default=_json_default))
-        return out
+        return write_json(out, result, default=_json_default)
+
+    def lock(self) -> RunLock:
+        """This run directory's lock (:class:`xrobot.safeio.RunLock`), not yet taken."""
+        return RunLock(self.path)
 
     def unfinished_alignment(self, align_cfg, alignment: dict, announce: bool = False):
         """For a rerun into this directory: if it holds an unfinished run (interrupted, killed, or

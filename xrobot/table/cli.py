@@ -18,8 +18,17 @@ def _ints(flag: str, text: str | None) -> list[int] | None:
     try:
         for part in text.split(","):
             lo, _, hi = part.strip().partition("-")
-            out.extend(range(int(lo), int(hi or lo) + 1))
-    except ValueError:
+            first, last = int(lo), int(hi or lo)
+            if last < first:
+                raise XRobotError(f"{flag} {text!r}: the range {part.strip()!r} is empty (it runs downwards); "
+                                  f"write it as {last}-{first}")
+            if last - first > 100_000:
+                raise XRobotError(f"{flag} {text!r}: the range {part.strip()!r} has {last - first + 1} values; "
+                                  f"expected a few integers such as '0-3' or '0,4,8'")
+            out.extend(range(first, last + 1))
+    except ValueError as e:
+        if isinstance(e, XRobotError):
+            raise
         raise XRobotError(f"{flag} {text!r}: expected integers such as '0-3' or '0,4,8'") from None
     return out
 

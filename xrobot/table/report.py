@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import csv
 import html
+import io
 import shlex
 from pathlib import Path
 
 import numpy as np
 
+from xrobot.safeio import write_text_atomic
 from xrobot.table.run import TableRun
 
 __all__ = ["write_table", "table_markdown"]
@@ -84,7 +86,8 @@ def table_markdown(run: TableRun, command: str = "") -> str:
 def _csv(run: TableRun, path: Path) -> None:
     outcome_names = list(dict.fromkeys(k for c in run.cells if c.metrics
                                        for k in (c.metrics.get("evaluation") or {}).get("outcomes", {})))
-    with open(path, "w", newline="") as fh:
+    fh = io.StringIO(newline="")
+    try:
         w = csv.writer(fh)
         w.writerow(["row", "variant", "seed", "target", "success_rate", "source_success_rate",
                     *(label for label, _ in run.family.columns), *outcome_names, "run_dir"])
@@ -96,6 +99,9 @@ def _csv(run: TableRun, path: Path) -> None:
             w.writerow([c.row_label, c.variant.label, c.seed, c.target, m["success_rate"],
                         m.get("source_success_rate", ""), *(fn(m) for _, fn in run.family.columns),
                         *(outcomes.get(k, "") for k in outcome_names), c.config.out])
+        write_text_atomic(path, fh.getvalue())
+    finally:
+        fh.close()
 
 
 def _bar_chart(title: str, bars: list[tuple[str, float | None, float | None, float | None]]) -> str:
@@ -148,11 +154,16 @@ def _html(run: TableRun, markdown: str) -> str:
 
 
 def write_table(run: TableRun, argv: list[str] | None = None) -> Path:
-    """``table.md``, ``cells.csv`` and ``table.html`` under the table's ``out``; returns the markdown's path."""
-    run.out.mkdir(parents=True, exist_ok=True)
+    """``table.md``, ``cells.csv`` and ``table.html`` under the table's ``out`` (each written
+    atomically, into a directory that is this table's: :func:`xrobot.table.owner.check_table_dir`);
+    returns the markdown's path."""
+    from xrobot.table.owner import check_table_dir, write_table_manifest
+
+    check_table_dir(run)
+    write_table_manifest(run)
     command = "xrobot table " + " ".join(shlex.quote(a) for a in argv) if argv is not None else ""
     text = table_markdown(run, command)
-    (run.out / "table.md").write_text(text)
+    write_text_atomic(run.out / "table.md", text)
     _csv(run, run.out / "cells.csv")
-    (run.out / "table.html").write_text(_html(run, text))
+    write_text_atomic(run.out / "table.html", _html(run, text))
     return run.out / "table.md"

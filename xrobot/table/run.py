@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.safeio import DamagedFileError, read_json
 from xrobot.table.spec import Family, Table, Variant, get_family
 
 __all__ = ["Cell", "TableRun", "plan_table", "run_table", "BACKENDS"]
@@ -64,6 +65,7 @@ def plan_table(table: Table, protocol: str = "cpu", seeds: list[int] | None = No
     """Every cell of ``table`` under ``protocol`` as a validated config, with the state of its
     run directory; refuses, before anything runs, a cell made with other options."""
     from xrobot.pipeline import run_state
+    from xrobot.table.owner import check_table_dir
 
     family = get_family(table.family)
     if protocol not in family.protocols:
@@ -89,8 +91,13 @@ def plan_table(table: Table, protocol: str = "cpu", seeds: list[int] | None = No
                     if data_dir is not None:
                         options["data_dir"] = data_dir
                     cfg = family.cell_config(row, variant, seed, target, options)
-                    run.cells.append(Cell(dict(row), label, variant, seed, target, cfg,
-                                          run_state(cfg, family.domain(cfg))))
+                    run.cells.append(Cell(dict(row), label, variant, seed, target, cfg))
+    check_table_dir(run)  # a directory that is not this table's: refused before its cells are read
+    for cell in run.cells:
+        try:
+            cell.state = run_state(cell.config, family.domain(cell.config))
+        except DamagedFileError as e:  # reported as this cell's; the others go on
+            cell.state, cell.error = "damaged", str(e)
     return run
 
 
@@ -105,28 +112,44 @@ def run_table(run: TableRun, backend: str = "local", jobs: int = 1, address: str
         raise bad_choice("backend", backend, BACKENDS)
     if jobs < 1:
         raise XRobotError(f"--jobs must be >= 1, got {jobs}")
+    from xrobot.safeio import RunLock
+    from xrobot.table.owner import check_table_dir, write_table_manifest
+
     labels = list(dict.fromkeys(c.variant.label for c in run.cells))
     for label in variants or ():
         if label not in labels:
             raise bad_choice("variant", label, labels)
-    todo = [] if report_only else [c for c in run.cells if c.state != "complete"
+    check_table_dir(run, report_only)  # a directory holding something else: refused before any cell
+    todo = [] if report_only else [c for c in run.cells if c.state not in ("complete", "damaged")
                                    and (variants is None or c.variant.label in variants)]
+    for c in run.cells:
+        if c.state == "damaged":
+            print(f"{c.config.out}: skipped, {c.error}", file=sys.stderr, flush=True)
     start = time.time()
+    lock = RunLock(run.out, "table directory")
     if todo:
+        write_table_manifest(run)
+        lock.acquire()  # one table per directory (each cell also locks its own run directory)
         complete = sum(c.state == "complete" for c in run.cells)
         print(f"{complete} of {len(run.cells)} cells complete; running {len(todo)}"
               f"{' (of the variants ' + ', '.join(variants) + ')' if variants else ''} on {backend} ({jobs} at a time)",
               file=sys.stderr, flush=True)
         run.family.prepare_data([c.config for c in todo], jobs)
         runner = _run_local if backend == "local" else _run_ray
-        runner(run, todo, jobs, address)
+        try:
+            runner(run, todo, jobs, address)
+        finally:
+            lock.release()
     run.seconds = time.time() - start
     for c in run.cells:
         rd = RunDir(c.config.out)
-        if c.metrics is None and rd.read_status().get("state") == "complete" and rd.metrics.exists():
-            import json
-
-            c.metrics = json.loads(rd.metrics.read_text())
+        if c.state == "damaged":  # its options cannot be checked: not tabulated
+            continue
+        try:
+            if c.metrics is None and rd.read_status().get("state") == "complete" and rd.metrics.exists():
+                c.metrics = read_json(rd.metrics, what="metrics.json")
+        except DamagedFileError as e:  # this cell is reported damaged; the others are tabulated
+            c.metrics, c.error = None, str(e)
     return run
 
 
@@ -151,7 +174,7 @@ def _report(i: int, n: int, cell: Cell, start: float) -> None:
         print(f"{what}: {cell.metrics['success_rate']:.2f} ({time.time() - start:.0f} s)", file=sys.stderr, flush=True)
 
 
-def _cell_process(conn, family: str, module: str, cfg) -> None:
+def _cell_process(conn, family: str, module: str, cfg, parent: int | None = None) -> None:
     """A local cell's process: runs the cell and sends back ``(outcome, value)``. It stops when
     the table tells it to, once: it ignores SIGINT (a terminal's Ctrl-C reaches every process of
     the group, and a second one would cut short the cell's own clean stop) and takes the table's
@@ -163,6 +186,7 @@ def _cell_process(conn, family: str, module: str, cfg) -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, terminate_as_interrupt)
+    _die_with_parent(parent)
     try:
         conn.send(("done", _cell_job(family, module, cfg)))
     except KeyboardInterrupt:
@@ -171,6 +195,23 @@ def _cell_process(conn, family: str, module: str, cfg) -> None:
         conn.send(("failed", f"{type(e).__name__}: {e}"))
     finally:
         conn.close()
+
+
+def _die_with_parent(parent: int | None) -> None:
+    """Linux: have the kernel send this process SIGTERM (taken as Ctrl-C: the cell saves and
+    stops) when the table's process dies, even by ``kill -9``, so no cell runs on as an orphan."""
+    import ctypes
+    import os
+    import signal
+
+    if parent is None or not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the table died before the request took effect
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 #: How long interrupted cells have to save their state before their processes are killed.
@@ -196,6 +237,7 @@ def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None) 
     processes: interrupted (Ctrl-C, or `kill`, which the CLI raises as Ctrl-C) it interrupts the
     running cells, waits for them to save, and starts no more."""
     import multiprocessing as mp
+    import os
     from multiprocessing.connection import wait
 
     ctx = mp.get_context("spawn")
@@ -205,7 +247,8 @@ def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None) 
             while waiting and len(running) < jobs:
                 cell = waiting.pop(0)
                 receive, send = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_cell_process, args=(send, run.family.name, run.family.module, cell.config))
+                proc = ctx.Process(target=_cell_process, args=(send, run.family.name, run.family.module, cell.config,
+                                                                   os.getpid()))
                 proc.start()
                 send.close()  # the child holds the only writer: its exit reads as EOF here
                 running[receive] = (proc, cell)
