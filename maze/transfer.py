@@ -121,6 +121,10 @@ class MazeTransferConfig(TrainingOptions, RunOptions):
         if self.source_episodes is None:
             self.source_episodes = self.episodes
         method = check_run_options(self, MazeDomain)
+        noise = self.expert_noise  # the collector's own check, made before the run is written
+        if noise is not None and not (isinstance(noise, (int, float)) and not isinstance(noise, bool)
+                                      and 0 <= noise <= 1):
+            raise XRobotError(f"--expert-noise must be a number in [0, 1], got {self.expert_noise!r}")
         if self.proxy_check_episodes < 0:
             raise XRobotError(f"--proxy-check-episodes must be >= 0, got {self.proxy_check_episodes}")
         if not 1 <= self.proxy_check_goals <= num_tasks(self.maze) - 1:

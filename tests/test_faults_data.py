@@ -251,3 +251,74 @@ def test_a_table_reports_a_damaged_cell_and_tabulates_the_others(tmp_path, capsy
     assert f"{damage}.json" in text and "is damaged (not valid JSON" in text  # named among the failed cells
     after = {k: v for k, v in _tree(tmp_path).items() if k in before}
     assert after == before
+
+
+# ---- one process per run directory -----------------------------------------------------------------
+
+HOLD_LOCK = textwrap.dedent('''
+    import sys, time
+    from xrobot.report import RunDir
+    RunDir(sys.argv[1]).lock().acquire()
+    print("locked", flush=True)
+    time.sleep(120)
+''')
+
+
+def _unfinished_run(root: Path) -> Path:
+    """A data directory and a run of `xrobot transfer --out run --data-dir data` that stopped
+    after alignment began (status running): a rerun of the same command resumes it."""
+    from dataclasses import asdict
+
+    from xrobot.transfer import TransferConfig
+
+    data = root / "data"
+    data.mkdir()
+    with DemoWriter(data / "Sawyer_osc.hdf5", synthetic_header("Sawyer", "osc")) as w:
+        w.add(synthetic_episode(0, 0))
+    cfg = TransferConfig.from_recipe("default", out=str(root / "run"), data_dir=str(data)).validate()
+    run = root / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"transfer": asdict(cfg), "align": cfg.align_config().to_dict()}))
+    (run / "status.json").write_text(json.dumps({"state": "running", "phases": ["data"]}))
+    return run
+
+
+def test_a_second_process_on_a_run_directory_is_refused_until_the_first_dies(tmp_path, capsys):
+    run = _unfinished_run(tmp_path)
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(run)], stdout=subprocess.PIPE, text=True,
+                              env={**__import__("os").environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        err = _refused(["transfer", "--out", run, "--data-dir", tmp_path / "data", "--no-progress"], capsys, tmp_path,
+                       f"is in use by another process (pid {holder.pid})")
+        assert "config.json" not in err
+        from xrobot.report import RunDir
+
+        with pytest.raises(XRobotError, match="in use by another process"):
+            RunDir(run).lock().acquire()
+    finally:
+        holder.kill()  # kill -9: the kernel releases its lock
+        holder.wait()
+    with RunDir(run).lock() as lock:
+        assert lock.held
+
+
+def test_the_lock_file_alone_is_an_empty_run_directory(tmp_path):
+    from xrobot.report import RunDir
+
+    with RunDir(tmp_path / "new").create().lock():
+        assert RunDir(tmp_path / "new").is_empty()
+    RunDir(tmp_path / "new").clear()
+    assert (tmp_path / "new" / ".xrobot.lock").exists()  # never removed: a held lock file stays the lock
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["transfer", "--tgt", "Jaco", "--out", "{root}/new", "--data-dir", "{root}/newdata"],
+     "--tgt Jaco: the scripted expert cannot lift the cube"),
+    (["transfer", "--src", "Jaco", "--tgt", "UR5e", "--out", "{root}/new"], "--src Jaco"),
+    (["maze", "transfer", "--expert-noise", "2", "--out", "{root}/new", "--data-dir", "{root}/newdata"],
+     "--expert-noise must be a number in [0, 1], got 2.0"),
+])
+def test_refusals_that_used_to_write_a_run_directory_write_nothing(tmp_path, capsys, argv, needle):
+    (tmp_path / "notes.txt").write_text("someone's")
+    _refused([a.replace("{root}", str(tmp_path)) for a in argv], capsys, tmp_path, needle)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from xrobot.envs.robots import MODEL_VERSION, check_controller, check_robot
+from xrobot.envs.robots import MODEL_VERSION, NO_EXPERT_ROBOTS, SUPPORTED_ROBOTS, check_controller, check_robot
 from xrobot.envs.tasks import NUM_TASKS, check_task
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.options import option
@@ -86,6 +86,11 @@ class TransferConfig(TrainingOptions, RunOptions):
         check_robot(self.tgt)
         if self.src == self.tgt:
             raise XRobotError(f"--src and --tgt are both {self.src!r}; transfer needs two different robots")
+        for flag, robot in (("--src", self.src), ("--tgt", self.tgt)):
+            if robot in NO_EXPERT_ROBOTS:  # its demos could never be collected: refused before the run is written
+                able = [r for r in SUPPORTED_ROBOTS if r not in NO_EXPERT_ROBOTS]
+                raise XRobotError(f"{flag} {robot}: the scripted expert cannot lift the cube with {robot}'s gripper, "
+                                  f"so a transfer has no demos of it; robots with demos: {', '.join(able)}")
         check_task(self.target_task)
         check_controller(self.controller)
         if self.recipe is not None:
