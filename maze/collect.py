@@ -240,8 +240,12 @@ def collect(cfg: MazeCollectConfig) -> MazeCollectResult:
             counts, stats = f.count_by_task(), f.stats()
         if all(counts.get(k, 0) >= cfg.episodes for k in cfg.goals):
             return MazeCollectResult(out, cfg.maze, cfg.domain, {k: counts[k] for k in cfg.goals}, stats)
-    writer = DemoWriter(out, _header(cfg))
     env = MazeDomainEnv(cfg.maze, cfg.domain, render=cfg.video > 0, image_size=cfg.video_size)
+    try:
+        writer = DemoWriter(out, _header(cfg))
+    except BaseException:
+        env.close()
+        raise
     counts = writer.count_by_task()
     kept = {k: counts.get(k, 0) for k in cfg.goals}
     need = {k: max(0, cfg.episodes - kept[k]) for k in cfg.goals}

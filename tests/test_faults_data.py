@@ -322,3 +322,163 @@ def test_the_lock_file_alone_is_an_empty_run_directory(tmp_path):
 def test_refusals_that_used_to_write_a_run_directory_write_nothing(tmp_path, capsys, argv, needle):
     (tmp_path / "notes.txt").write_text("someone's")
     _refused([a.replace("{root}", str(tmp_path)) for a in argv], capsys, tmp_path, needle)
+
+
+# ---- demo files survive faults while collecting ---------------------------------------------------
+
+def _two_demo_file(path: Path) -> Path:
+    with DemoWriter(path, synthetic_header()) as w:
+        w.add(synthetic_episode(0, 0))
+        w.add(synthetic_episode(1, 1))
+    return path
+
+
+def _fail_after(monkeypatch, target, name: str, calls: int) -> None:
+    """``target.name`` raises OSError(ENOSPC) from its ``calls + 1``-th call on (a disk that fills up)."""
+    real, seen = getattr(target, name), []
+
+    def filling(*args, **kwargs):
+        seen.append(1)
+        if len(seen) > calls:
+            _full_disk()
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(target, name, filling)
+
+
+@pytest.mark.parametrize("calls", [0, 3, 9])
+def test_a_full_disk_mid_batch_leaves_the_demo_file_as_it_was(tmp_path, monkeypatch, calls):
+    import h5py
+
+    path = _two_demo_file(tmp_path / "Sawyer_osc.hdf5")
+    before = _tree(tmp_path)
+    w = DemoWriter(path, synthetic_header())
+    w.add(synthetic_episode(2, 2))  # a batch under way: in the working copy, not yet in the file
+    _fail_after(monkeypatch, h5py.Group, "create_dataset", calls)
+    with pytest.raises(XRobotError, match="no space left on the device while writing demo file") as e:
+        for i in range(3, 6):
+            w.add(synthetic_episode(0, i))
+    assert len(str(e.value).splitlines()) == 1
+    w.close()  # after the error: commits nothing
+    monkeypatch.undo()
+    assert _tree(tmp_path) == before  # no working copy, no lock file left
+    with DemoFile(path) as f:
+        assert f.demos() == ["demo_0", "demo_1"]
+    with DemoWriter(path, synthetic_header()) as w:  # the file takes demos again
+        assert w.add(synthetic_episode(2, 2)) == "demo_2"
+
+
+def test_a_full_disk_on_a_new_file_leaves_no_file(tmp_path, monkeypatch):
+    import h5py
+
+    _fail_after(monkeypatch, h5py.Group, "create_dataset", 2)
+    w = DemoWriter(tmp_path / "new.hdf5", synthetic_header())
+    with pytest.raises(XRobotError, match="no space left"):
+        w.add(synthetic_episode(0, 0))
+    w.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("stage", ["copyfile", "replace"])
+def test_a_full_disk_while_committing_keeps_the_last_commit(tmp_path, monkeypatch, stage):
+    import os
+    import shutil
+
+    path = _two_demo_file(tmp_path / "Sawyer_osc.hdf5")
+    before = _tree(tmp_path)
+    monkeypatch.setattr(DemoWriter, "COMMIT_EVERY_S", 0.0)  # every demo is a batch of its own
+    if stage == "copyfile":  # the working copy of the file cannot be made
+        monkeypatch.setattr(shutil, "copyfile", _full_disk)
+        with pytest.raises(XRobotError, match="no space left"):
+            DemoWriter(path, synthetic_header())
+    else:  # the swap itself fails
+        w = DemoWriter(path, synthetic_header())
+        monkeypatch.setattr(os, "replace", _full_disk)
+        with pytest.raises(XRobotError, match="no space left"):
+            w.add(synthetic_episode(0, 2))
+    monkeypatch.undo()
+    assert _tree(tmp_path) == before
+
+
+def test_each_commit_is_whole_and_a_later_fault_keeps_it(tmp_path, monkeypatch):
+    import h5py
+
+    path = _two_demo_file(tmp_path / "Sawyer_osc.hdf5")
+    monkeypatch.setattr(DemoWriter, "COMMIT_EVERY_S", 0.0)
+    monkeypatch.setattr(DemoWriter, "COMMIT_COST_FACTOR", 0.0)
+    w = DemoWriter(path, synthetic_header())
+    w.add(synthetic_episode(2, 2))  # committed at once
+    committed = _tree(tmp_path)
+    with DemoFile(path) as f:
+        assert f.demos() == ["demo_0", "demo_1", "demo_2"]
+    _fail_after(monkeypatch, h5py.Group, "create_dataset", 1)
+    with pytest.raises(XRobotError, match="no space left"):
+        w.add(synthetic_episode(0, 3))
+    w.close()
+    assert _tree(tmp_path) == {k: v for k, v in committed.items() if not k.endswith(".lock")}  # and the lock gone
+
+
+def test_a_second_writer_of_one_demo_file_is_refused(tmp_path):
+    path = _two_demo_file(tmp_path / "Sawyer_osc.hdf5")
+    with DemoWriter(path, synthetic_header()):
+        with pytest.raises(XRobotError, match=r"demo file '.*Sawyer_osc.hdf5' is in use by another process \(pid"):
+            DemoWriter(path, synthetic_header())
+        with DemoFile(path) as f:  # readers are not held up: they read the last commit
+            assert len(f.demos()) == 2
+
+
+KEEP_WRITING = textwrap.dedent('''
+    import sys
+    sys.path.insert(0, sys.argv[2])
+    from conftest import synthetic_episode, synthetic_header
+    from xrobot.data.hdf5 import DemoWriter
+    DemoWriter.COMMIT_EVERY_S, DemoWriter.COMMIT_COST_FACTOR = 0.0, 0.0
+    w = DemoWriter(sys.argv[1], synthetic_header())
+    i = 2
+    while True:
+        w.add(synthetic_episode(i % 3, i, length=50))
+        i += 1
+''')
+
+
+def test_kill_9_while_writing_loses_no_committed_demo(tmp_path):
+    """A writer killed at a random point: the file opens, its first demos are byte for byte the
+    same, and a new writer takes it over (the dead one's lock and working copy are cleared)."""
+    import os
+    import time
+
+    path = _two_demo_file(tmp_path / "Sawyer_osc.hdf5")
+    with DemoFile(path) as f:
+        first = {n: f[n][S.ACTIONS][()].tobytes() for n in f.demos()}
+    tests = Path(__file__).parent
+    proc = subprocess.Popen([sys.executable, "-c", KEEP_WRITING, str(path), str(tests)],
+                            env={**os.environ, "PYTHONPATH": str(tests.parent)})
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            with DemoFile(path) as f:
+                if len(f.demos()) >= 8:
+                    break
+            time.sleep(0.05)
+        time.sleep(np.random.default_rng().uniform(0, 0.2))
+    finally:
+        proc.kill()
+        proc.wait()
+    with DemoFile(path) as f:
+        names = f.demos()
+        assert len(names) >= 8
+        assert {n: f[n][S.ACTIONS][()].tobytes() for n in first} == first
+    with DemoWriter(path, synthetic_header()) as w:
+        assert w.demo_names() == names
+        w.add(synthetic_episode(0, 99))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Sawyer_osc.hdf5"]
+
+
+def test_maze_collect_on_a_full_disk_is_one_line_and_keeps_the_file(tmp_path, capsys, monkeypatch):
+    import h5py
+
+    argv = ["maze", "collect", "--maze", "umaze", "--domain", "point", "--data-dir", tmp_path, "--no-progress"]
+    assert _run([*argv, "--goals", "0", "--episodes", "1"], capsys)[0] == 0
+    monkeypatch.setattr(DemoWriter, "COMMIT_EVERY_S", 1e9)  # one batch: the whole run
+    _fail_after(monkeypatch, h5py.Group, "create_dataset", 8)
+    _refused([*argv, "--goals", "0,4", "--episodes", "2"], capsys, tmp_path, "no space left on the device")

@@ -125,42 +125,56 @@ def check_out_path(flag: str, path: str | os.PathLike, directory: bool = True) -
 
 
 class RunLock:
-    """One process per directory: an exclusive ``fcntl.flock`` on ``<dir>/.xrobot.lock``.
+    """One process per directory (or per file): an exclusive ``fcntl.flock`` on a lock file.
 
-    :meth:`acquire` refuses, in one line naming the holder's process id, while another process
-    holds it; the kernel releases it when the holder exits, however it ends, so a stale lock
-    file never blocks a rerun. The lock file stays in the directory (removing a held lock file
-    would let a third process lock a new one beside the holder)."""
+    ``RunLock(dir)`` locks ``<dir>/.xrobot.lock``; ``name`` picks another lock file in ``dir`` and
+    ``target`` the thing named in the refusal. :meth:`acquire` refuses, in one line naming the
+    holder's process id, while another process holds it; the kernel releases it when the holder
+    exits, however it ends (``kill -9`` included), so a stale lock file never blocks a rerun. A
+    run directory's lock file stays in it; ``remove_on_release`` unlinks it at release (an
+    acquirer checks that the file it locked is still the one in place, so this is safe)."""
 
-    def __init__(self, directory: str | os.PathLike, what: str = "run directory"):
+    def __init__(self, directory: str | os.PathLike, what: str = "run directory", name: str = LOCK_FILE,
+                 target: str | os.PathLike | None = None, remove_on_release: bool = False):
         self.directory = Path(directory)
-        self.path = self.directory / LOCK_FILE
+        self.path = self.directory / name
         self.what = what
+        self.target = Path(target) if target is not None else self.directory
+        self.remove_on_release = remove_on_release
         self._fd: int | None = None
 
     def acquire(self) -> "RunLock":
         import fcntl
 
-        if self._fd is not None:
-            return self
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as e:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
-            os.close(fd)
-            if e.errno in (errno.EAGAIN, errno.EACCES):
-                raise XRobotError(f"{self.what} {str(self.directory)!r} is in use by another process"
-                                  f"{' (pid ' + holder + ')' if holder else ''}; wait for it to end or stop it, "
-                                  f"then rerun") from None
-            raise
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        self._fd = fd
+        while self._fd is None:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as e:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                os.close(fd)
+                if e.errno in (errno.EAGAIN, errno.EACCES):
+                    raise XRobotError(f"{self.what} {str(self.target)!r} is in use by another process"
+                                      f"{' (pid ' + holder + ')' if holder else ''}; wait for it to end or stop it, "
+                                      f"then rerun") from None
+                raise
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:  # its holder removed it as we locked it: lock the one in place now
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            self._fd = fd
         return self
 
     def release(self) -> None:
         if self._fd is not None:
+            if self.remove_on_release:
+                with contextlib.suppress(OSError):
+                    os.unlink(self.path)  # before the unlock: a waiter then sees it gone and retries
             os.close(self._fd)  # closing the last descriptor releases the flock
             self._fd = None
 

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
+import shutil
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -139,30 +143,136 @@ def check_demo_file_for_writing(path: str | os.PathLike, robot: str, controller:
 class DemoWriter:
     """Appends complete demonstrations to one robot's file; reopening resumes it.
 
-    A demo group gets its ``complete`` attribute only after all its datasets are written and the
-    file is flushed, so a run killed mid-write leaves at most one incomplete group, which the next
-    open deletes.
+    The demos already in the file are never at risk: the writer works on a copy beside it
+    (``.<name>.writing``) and :meth:`commit` swaps the copy in with ``os.replace`` (every
+    :data:`COMMIT_EVERY_S` seconds or more while demos come in, and at :meth:`close`), so the file
+    is always one whole commit. A fault during a batch (a full disk, a kill, a crash inside HDF5)
+    leaves the file as it was after the last commit; a full disk or another write error ends the
+    batch with a one-line :class:`XRobotError` and the copy removed (:meth:`add` and :meth:`commit`).
+    Within the copy, a demo group gets its ``complete`` attribute only after all its datasets are
+    written, so a commit cut short by Ctrl-C holds at most one incomplete group, which the next open
+    deletes. One writer per file: a lock file beside it (``.<name>.lock``, removed at close) makes a
+    second writer's open a one-line refusal naming the first one's process.
     """
 
+    #: The shortest time between two commits (seconds); a commit copies the whole file, so the
+    #: time between commits is also at least :data:`COMMIT_COST_FACTOR` times what the last one took.
+    COMMIT_EVERY_S = 5.0
+    COMMIT_COST_FACTOR = 20.0
+
     def __init__(self, path: str | os.PathLike, header: dict):
+        from xrobot.safeio import RunLock
+
         self.path = Path(path)
         if self.path.exists():
-            # refused before the file is opened for writing, so a refused file stays as it was
+            # refused before anything is written, so a refused file stays as it was
             if not _is_empty_file(self.path):
                 problem = _header_mismatch(self.path, _file_header(self.path), header)
                 if problem is not None:
                     raise problem
-            elif self.path.stat().st_size == 0:
-                self.path.unlink()  # 0 bytes is not yet an HDF5 file: h5py cannot append to it
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.f = h5py.File(self.path, "a")
         except OSError as e:
             raise _open_error(self.path, "write", e) from None
-        self.data = self.f.require_group(S.DATA)
-        self._check_or_write_header(header)
-        self._drop_incomplete()
-        self.stats = self._read_stats()
+        self.work = self.path.with_name(f".{self.path.name}.writing")
+        self._lock = RunLock(self.path.parent, "demo file", name=f".{self.path.name}.lock", target=self.path,
+                             remove_on_release=True)
+        self._lock.acquire()
+        self._h5: h5py.File | None = None
+        self._failed = self._dirty = False
+        self._interval, self._last_commit, self._copy_s = self.COMMIT_EVERY_S, time.monotonic(), 0.0
+        try:
+            self._check_or_write_header(header)
+            self._drop_incomplete()
+            self.stats = self._read_stats()
+        except OSError as e:
+            self._abandon()
+            raise self._write_error(e) from None
+        except BaseException:
+            self._abandon()
+            raise
+
+    # ---- the working copy ------------------------------------------------------------------
+    @property
+    def f(self) -> h5py.File:
+        """The working copy, open (made from the file on first use after a commit)."""
+        self._open()
+        return self._h5
+
+    @property
+    def data(self) -> h5py.Group:
+        return self.f[S.DATA]
+
+    def _open(self) -> None:
+        if self._h5 is not None:
+            return
+        if self._failed:
+            raise XRobotError(f"demo file {str(self.path)!r}: this writer stopped after a write error; reopen it")
+        t = time.monotonic()
+        with contextlib.suppress(FileNotFoundError):
+            self.work.unlink()  # a killed writer's copy (we hold the file's lock: no one else's)
+        try:
+            if self.path.exists() and self.path.stat().st_size > 0:  # 0 bytes is not yet an HDF5 file
+                shutil.copyfile(self.path, self.work)
+            self._h5 = h5py.File(self.work, "a")
+            self._h5.require_group(S.DATA)
+        except OSError as e:
+            self._abandon()
+            raise self._write_error(e) from None
+        self._copy_s = time.monotonic() - t
+
+    def _write_error(self, e: OSError) -> XRobotError:
+        from xrobot.safeio import disk_error
+
+        if isinstance(e, XRobotError):
+            return e
+        if e.errno == errno.ENOSPC or "No space left" in str(e) or "errno = 28" in str(e):
+            return disk_error(f"demo file {str(self.path)!r} (the demos of this batch are lost; those "
+                              f"before it are kept)", OSError(errno.ENOSPC, "No space left on device"))
+        return XRobotError(f"cannot write demo file {str(self.path)!r}: {e.strerror or e}; it was left as it "
+                           f"was before this batch")
+
+    def _abandon(self) -> None:
+        """After a write error: drop the working copy (the file keeps its last commit) and the lock."""
+        self._failed = True
+        if self._h5 is not None:
+            with contextlib.suppress(Exception):
+                self._h5.close()
+            self._h5 = None
+        with contextlib.suppress(OSError):
+            self.work.unlink()
+        self._lock.release()
+
+    def _written(self) -> None:
+        self._dirty = True
+        if time.monotonic() - self._last_commit >= self._interval:
+            self.commit()
+
+    def commit(self) -> None:
+        """Swap the working copy in as the file (fsync, ``os.replace``): every demo written so far is
+        in the file. On a write error the file keeps its last commit (:class:`XRobotError`)."""
+        from xrobot.safeio import _fsync_dir
+
+        if self._failed or self._h5 is None or not self._dirty:
+            return
+        t = time.monotonic()
+        try:
+            self._h5.flush()
+            self._h5.close()
+            self._h5 = None
+            fd = os.open(self.work, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.replace(self.work, self.path)
+        except OSError as e:
+            self._abandon()
+            raise self._write_error(e) from None
+        _fsync_dir(self.path.parent)
+        self._dirty = False
+        self._last_commit = time.monotonic()
+        self._interval = max(self.COMMIT_EVERY_S, self.COMMIT_COST_FACTOR * (self._last_commit - t + self._copy_s))
 
     # ---- header --------------------------------------------------------------------------
     def _check_or_write_header(self, header: dict) -> None:
@@ -170,7 +280,6 @@ class DemoWriter:
             # robot, controller, model version and format were checked before opening
             have, want = self.data.attrs.get(S.FILE_STATE_LAYOUT), header[S.FILE_STATE_LAYOUT]
             if have != want:
-                self.close()
                 raise XRobotError(f"{str(self.path)!r} holds {S.FILE_STATE_LAYOUT} {have!r}, not {want!r}; "
                                   f"choose another --out or the matching --robot")
             return
@@ -178,12 +287,13 @@ class DemoWriter:
             self.data.attrs[key] = value
         self.data.attrs[S.TOTAL] = 0
         self.data.attrs[S.FILE_FORMAT] = S.FORMAT_VERSION
-        self.f.flush()
+        self._dirty = True
 
     def _drop_incomplete(self) -> None:
         for name in list(self.data.keys()):
             if not self.data[name].attrs.get(S.DEMO_COMPLETE, False):
                 del self.data[name]
+                self._dirty = True
         self._rebuild_masks()
 
     def _read_stats(self) -> dict[int, TaskStats]:
@@ -199,22 +309,39 @@ class DemoWriter:
 
     def count_by_task(self) -> dict[int, int]:
         counts: dict[int, int] = {}
-        for name in self.data:
-            k = int(self.data[name].attrs[S.DEMO_TASK])
+        data = self.data
+        for name in data:
+            k = int(data[name].attrs[S.DEMO_TASK])
             counts[k] = counts.get(k, 0) + 1
         return counts
 
     def record_attempt(self, ep: Episode) -> None:
         stats = self.stats.setdefault(ep.task_id, TaskStats())
         stats.record(ep)
-        self.data.attrs[S.STATS_PREFIX + str(ep.task_id)] = json.dumps(stats.__dict__)
+        try:
+            self.data.attrs[S.STATS_PREFIX + str(ep.task_id)] = json.dumps(stats.__dict__)
+        except OSError as e:
+            self._abandon()
+            raise self._write_error(e) from None
+        self._written()
 
     def add(self, ep: Episode) -> str:
-        """Write one successful episode and return its group name."""
+        """Write one successful episode (into the working copy; in the file from the next commit)
+        and return its group name."""
+        try:
+            name = self._add(ep)
+        except OSError as e:
+            self._abandon()
+            raise self._write_error(e) from None
+        self._written()
+        return name
+
+    def _add(self, ep: Episode) -> str:
+        data = self.data
         names = self.demo_names()
         index = int(names[-1][len(S.DEMO_PREFIX):]) + 1 if names else 0
         name = S.demo_key(index)
-        g = self.data.create_group(name)
+        g = data.create_group(name)
         g.create_dataset(S.ACTIONS, data=np.asarray(ep.actions, dtype=np.float64))
         g.create_dataset(S.STATES, data=ep.states.astype(np.float64))
         g.create_dataset(S.REWARDS, data=ep.rewards.astype(np.float32))
@@ -234,11 +361,9 @@ class DemoWriter:
         g.attrs[S.DEMO_BLOCK_XY] = np.asarray(ep.block_xy)
         g.attrs[S.DEMO_SEED] = ep.seed
         g.attrs[S.DEMO_ATTEMPT] = ep.attempt
-        self.data.attrs[S.TOTAL] = int(self.data.attrs[S.TOTAL]) + ep.length
+        data.attrs[S.TOTAL] = int(data.attrs[S.TOTAL]) + ep.length
         self._append_mask(ep.task_id, name)
-        self.f.flush()
         g.attrs[S.DEMO_COMPLETE] = True
-        self.f.flush()
         return name
 
     def _append_mask(self, task_id: int, name: str) -> None:
@@ -250,24 +375,34 @@ class DemoWriter:
         mask.create_dataset(key, data=np.array(old + [name], dtype="S"))
 
     def _rebuild_masks(self) -> None:
-        if S.MASK in self.f:
-            del self.f[S.MASK]
-        mask = self.f.create_group(S.MASK)
+        f, data = self.f, self.data
+        if S.MASK in f:
+            del f[S.MASK]
+        mask = f.create_group(S.MASK)
         by_task: dict[int, list[str]] = {}
         total = 0
         for name in self.demo_names():
-            g = self.data[name]
+            g = data[name]
             by_task.setdefault(int(g.attrs[S.DEMO_TASK]), []).append(name)
             total += int(g.attrs[S.NUM_SAMPLES])
         for k, names in by_task.items():
             mask.create_dataset(S.task_mask(k), data=np.array(names, dtype="S"))
-        self.data.attrs[S.TOTAL] = total
-        self.f.flush()
+        data.attrs[S.TOTAL] = total
 
     def close(self) -> None:
-        if self.f.id.valid:
-            self.f.flush()
-            self.f.close()
+        """Commit what was written (nothing changes the file when nothing was), release the file."""
+        if self._failed:
+            return
+        try:
+            self.commit()
+        finally:
+            if self._h5 is not None:  # nothing to commit: the copy goes
+                with contextlib.suppress(Exception):
+                    self._h5.close()
+                self._h5 = None
+                with contextlib.suppress(OSError):
+                    self.work.unlink()
+            self._lock.release()
 
     def __enter__(self):
         return self
