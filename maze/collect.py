@@ -50,7 +50,7 @@ from xrobot import __version__
 from xrobot.data import schema as S
 from xrobot.data.hdf5 import DemoFile, DemoWriter, Episode, TaskStats
 from xrobot.envs.layout import StateLayout
-from xrobot.errors import XRobotError, bad_choice
+from xrobot.errors import MAX_COUNT, MAX_SEED, XRobotError, bad_choice, check_int
 
 __all__ = ["SCALES", "DEFAULT_ACTION_NOISE", "default_action_noise", "demos_per_goal", "MazeCollectConfig",
            "MazeCollectResult", "collect", "collect_setting", "default_demo_path", "episode_seed", "domain_layout",
@@ -181,13 +181,20 @@ class MazeCollectConfig:
             raise XRobotError(f"--video must be >= 0, got {self.video}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise XRobotError(f"--seed must be an integer >= 0, got {self.seed!r}")
+        for flag, value, high in (("--episodes", self.episodes, MAX_COUNT), ("--seed", self.seed, MAX_SEED),
+                                  ("--video", self.video, MAX_COUNT)):
+            check_int(flag, value, 0, high)
         if self.action_noise is None:
             self.action_noise = default_action_noise(self.domain)
         if not (isinstance(self.action_noise, (int, float)) and 0 <= self.action_noise <= 1):
             raise XRobotError(f"--expert-noise must be a number in [0, 1], got {self.action_noise!r}")
         self.action_noise = float(self.action_noise)
+        from xrobot.safeio import check_out_path
+
         if self.out is None:
+            check_out_path("--data-dir", self.data_dir)
             self.out = str(default_demo_path(self.maze, self.domain, self.data_dir, self.action_noise))
+        check_out_path("--out", self.out, directory=False)
         return self
 
 

@@ -346,8 +346,10 @@ class MazeDomainEnv(gym.Env):
         """Apply a *domain* action (clipped to [-1, 1] in the agent's native frame)."""
         if self.task is None:
             raise XRobotError("call reset() before step()")
-        native = np.clip(self.domain.action_to_native(np.asarray(action, dtype=np.float64).reshape(-1)),
-                         -1.0, 1.0)
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(action)):  # MuJoCo would reset the simulation and carry on silently
+            raise XRobotError(f"actions must be finite, got {action.tolist()}")
+        native = np.clip(self.domain.action_to_native(action), -1.0, 1.0)
         n = self.domain.agent_def.action_dim
         if native.shape != (n,):
             raise XRobotError(f"{self.domain.agent} actions are {n}-D, got shape {np.shape(action)}")

@@ -203,6 +203,7 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
 
     check_evaluation_options(episodes, video, seed)
     run = RunDir(run_dir)
+    run.check_kind("maze", "xrobot maze evaluate")
     policy = policy_from_run(run.path, device)
     meta = policy.meta
     if aligned:

@@ -22,13 +22,13 @@ is the domain's horizon, at which the env itself truncates.
 from __future__ import annotations
 
 from maze.settings import SETTINGS, get_domain, get_maze, get_setting
-from xrobot.errors import bad_choice
+from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["NAMESPACE", "ROLES", "ENV_IDS", "env_id", "register_envs", "make"]
 
 NAMESPACE = "xrobot"
 ROLES = ("source", "target")
-ENTRY_POINT = "maze.envs:MazeDomainEnv"
+ENTRY_POINT = "maze.gym_envs:make_registered"
 
 
 def env_id(setting: str, maze: str, role: str = "target") -> str:
@@ -51,7 +51,8 @@ def _specs() -> list[tuple[str, dict, int]]:
         for maze in s.mazes:
             for role, domain in zip(ROLES, (s.source, s.target)):
                 horizon = get_maze(maze).for_agent(get_domain(domain).agent).horizon
-                out.append((env_id(s.key, maze, role), {"maze": maze, "domain": domain}, horizon))
+                name = env_id(s.key, maze, role)
+                out.append((name, {"maze": maze, "domain": domain, "registered_as": name}, horizon))
     return out
 
 
@@ -66,6 +67,23 @@ def register_envs() -> tuple[str, ...]:
         if name not in gymnasium.registry:
             gymnasium.register(name, entry_point=ENTRY_POINT, kwargs=kwargs, max_episode_steps=horizon)
     return ENV_IDS
+
+
+def make_registered(*, registered_as: str, maze: str, domain: str, **kwargs):
+    """The entry point of every registered id: :class:`maze.envs.MazeDomainEnv` on the id's maze and
+    domain. ``gymnasium.make`` lets keywords replace the registered ones, so a ``maze`` or
+    ``domain`` that contradicts the id (``maze="medium"`` on a umaze id) is refused, naming the
+    id that has it, instead of building another env under this id's name."""
+    from maze.envs import MazeDomainEnv
+
+    spec = next(kw for name, kw, _ in _specs() if name == registered_as)
+    for key, given in (("maze", maze), ("domain", domain)):
+        if given != spec[key]:
+            others = [name for name, kw, _ in _specs() if kw[key] == given]
+            hint = f" (ids with it: {', '.join(others[:4])}{', ...' if len(others) > 4 else ''})" if others else ""
+            raise XRobotError(f"{registered_as} is the {spec[key]!r} {key}'s env; {key}={given!r} contradicts "
+                              f"its id: make another id{hint} or leave {key} out")
+    return MazeDomainEnv(maze=maze, domain=domain, **kwargs)
 
 
 def make(setting: str, maze: str, role: str = "target", **kwargs):

@@ -482,3 +482,91 @@ def test_maze_collect_on_a_full_disk_is_one_line_and_keeps_the_file(tmp_path, ca
     monkeypatch.setattr(DemoWriter, "COMMIT_EVERY_S", 1e9)  # one batch: the whole run
     _fail_after(monkeypatch, h5py.Group, "create_dataset", 8)
     _refused([*argv, "--goals", "0,4", "--episodes", "2"], capsys, tmp_path, "no space left on the device")
+
+
+# ---- nonsense values: refused in one line, before anything is written -----------------------------
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> Path:
+    """A maze run, a run whose config.json is a JSON list, one with a truncated status, a
+    truncated checkpoint, and a plain file."""
+    root = tmp_path_factory.mktemp("nonsense")
+    maze_run = root / "mazerun"
+    maze_run.mkdir()
+    (maze_run / "config.json").write_text(json.dumps({"maze_transfer": {"maze": "umaze"}, "align": {}}))
+    (maze_run / "status.json").write_text(json.dumps({"state": "complete"}))
+    (maze_run / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    listed = root / "listrun"
+    listed.mkdir()
+    (listed / "config.json").write_text("[1, 2, 3]")
+    cut = root / "cutrun"
+    cut.mkdir()
+    (cut / "config.json").write_text(json.dumps({"transfer": {}}))
+    (cut / "status.json").write_text('{"state": "runn')
+    (cut / "metrics.json").write_text("")
+    broken = root / "brokenckpt"
+    broken.mkdir()
+    (broken / "config.json").write_text(json.dumps({"transfer": {}}))
+    (broken / "checkpoint.pt").write_bytes(b"PK\x03\x04 truncated")
+    (root / "file.txt").write_text("a file")
+    return root
+
+
+E24, S20 = str(10**24), str(10**20)
+NONSENSE = [
+    (["collect", "--robot", "UR5e", "--tasks", "0", "--episodes", E24, "--out", "{root}/n.hdf5"],
+     f"--episodes must be <= 1000000, got {E24}"),
+    (["transfer", "--episodes", E24, "--out", "{root}/new"], f"--episodes must be <= 1000000, got {E24}"),
+    (["maze", "transfer", "--demos", E24, "--out", "{root}/new"], f"--demos must be <= 1000000, got {E24}"),
+    (["maze", "collect", "--domain", "point", "--episodes", E24, "--data-dir", "{root}/md"], "--episodes must be <= 1000000"),
+    (["maze", "evaluate", "{root}/mazerun", "--episodes", E24], "--episodes must be <= 1000000"),
+    (["collect", "--robot", "UR5e", "--seed", S20, "--out", "{root}/n.hdf5"], f"--seed must be <= 4294967295, got {S20}"),
+    (["transfer", "--seed", S20, "--out", "{root}/new"], "--seed must be <= 4294967295"),
+    (["maze", "collect", "--domain", "point", "--seed", S20, "--data-dir", "{root}/md"], "--seed must be <= 4294967295"),
+    (["maze", "transfer", "--seed", S20, "--out", "{root}/new"], "--seed must be <= 4294967295"),
+    (["evaluate", "{root}/mazerun", "--seed", S20], "--seed must be <= 4294967295"),
+    (["transfer", "--threads", E24, "--out", "{root}/new"], "--threads must be <= 1024"),
+    (["collect", "--robot", "UR5e", "--workers", E24, "--out", "{root}/n.hdf5"], "--workers must be <= 1024"),
+    (["transfer", "--out", "{root}/file.txt"], "is not an xrobot run directory"),
+    (["transfer", "--out", "{root}/file.txt/run"], "lies below '{root}/file.txt', which is a file"),
+    (["maze", "transfer", "--out", "{root}/file.txt/run"], "which is a file, not a directory"),
+    (["collect", "--robot", "UR5e", "--out", "{root}/file.txt/d.hdf5"], "which is a file, not a directory"),
+    (["maze", "collect", "--domain", "point", "--data-dir", "{root}/file.txt"], "--data-dir '{root}/file.txt' is a file"),
+    (["table", "table7", "--out", "{root}/file.txt/t"], "which is a file, not a directory"),
+    (["outcomes", "{root}/mazerun", "--out", "{root}/file.txt/o.md"], "which is a file, not a directory"),
+    (["transfer", "--out", "{root}/listrun"], "config.json '{root}/listrun/config.json' is damaged (it holds JSON a list"),
+    (["evaluate", "{root}/listrun"], "config.json '{root}/listrun/config.json' is damaged"),
+    (["evaluate", "{root}/mazerun"], "is a maze run, not a robot run; `xrobot evaluate` evaluates robot runs; "
+                                     "use `xrobot maze evaluate {root}/mazerun`"),
+    (["maze", "evaluate", "{root}/brokenckpt"], "is a robot run, not a maze run"),
+    (["evaluate", "{root}/brokenckpt"], "'{root}/brokenckpt/checkpoint.pt' is not a readable xrobot checkpoint"),
+    (["evaluate", "{root}/cutrun"], "status.json '{root}/cutrun/status.json' is damaged (not valid JSON"),
+    (["transfer", "--out", "{root}/cutrun"], "status.json '{root}/cutrun/status.json' is damaged"),
+    (["outcomes", "{root}/cutrun"], "metrics.json '{root}/cutrun/metrics.json' is damaged (it is empty)"),
+]
+
+
+@pytest.mark.parametrize("argv, needle", NONSENSE, ids=[" ".join(a)[:60] for a, _ in NONSENSE])
+def test_nonsense_is_one_line_and_writes_nothing(runs, capsys, argv, needle):
+    _refused([a.replace("{root}", str(runs)) for a in argv], capsys, runs, needle.replace("{root}", str(runs)))
+
+
+def test_the_gym_envs_refuse_options_contradicting_their_id_and_non_finite_actions():
+    gymnasium = pytest.importorskip("gymnasium")
+    import maze  # noqa: F401  (registers the ids)
+
+    umaze = "xrobot/Maze2D-O-umaze-target-v0"
+    with pytest.raises(XRobotError, match=r"is the 'umaze' maze's env; maze='medium' contradicts its id"):
+        gymnasium.make(umaze, maze="medium")
+    with pytest.raises(XRobotError, match=r"is the 'point-swap' domain's env; domain='ant' contradicts its id"):
+        gymnasium.make(umaze, domain="ant")
+    env = gymnasium.make(umaze, maze="umaze")  # the id's own value is no contradiction
+    try:
+        env.reset(seed=0)
+        before = env.unwrapped.data.qpos.copy()
+        for bad in ([np.nan, 0.0], [0.0, np.inf]):
+            with pytest.raises(XRobotError, match="actions must be finite"):
+                env.step(np.array(bad))
+        np.testing.assert_array_equal(env.unwrapped.data.qpos, before)  # nothing stepped, nothing reset
+    finally:
+        env.close()

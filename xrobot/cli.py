@@ -188,10 +188,14 @@ def print_table(text: str, out: str | None) -> None:
     """Print a markdown table, and write it to ``out`` too when given."""
     from pathlib import Path
 
+    from xrobot.safeio import check_out_path, write_text_atomic
+
+    if out:  # checked before the table is printed: a bad --out is refused in one line
+        check_out_path("--out", out, directory=False)
     print(text)
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(text.rstrip("\n") + "\n")
+        write_text_atomic(out, text.rstrip("\n") + "\n")
 
 
 def _cmd_outcomes(args) -> int:

@@ -415,6 +415,7 @@ def evaluate_run(run_dir: str | os.PathLike, robot: str | None = None, task: int
 
     check_evaluation_options(episodes, video, seed)
     run = RunDir(run_dir)
+    run.check_kind("robot", "xrobot evaluate")
     policy = policy_from_run(run.path, device)
     meta = policy.meta
     robot = robot or meta["tgt"]

@@ -25,7 +25,7 @@ from xrobot.envs.lift import EnvSpec, env_args, make_env
 from xrobot.envs.robots import (MODEL_VERSION, NO_EXPERT_ROBOTS, SUPPORTED_ROBOTS, check_controller,
                                  check_robot)
 from xrobot.envs.tasks import NUM_TASKS, block_xy, parse_tasks
-from xrobot.errors import XRobotError
+from xrobot.errors import MAX_COUNT, MAX_SEED, MAX_THREADS, XRobotError, check_int
 
 __all__ = ["CollectConfig", "CollectResult", "collect", "run_episode", "episode_seed",
            "default_demo_path"]
@@ -75,6 +75,9 @@ class CollectConfig:
             raise XRobotError(f"--workers must be >= 1, got {self.workers}")
         if self.video < 0:
             raise XRobotError(f"--video must be >= 0, got {self.video}")
+        for flag, value, high in (("--episodes", self.episodes, MAX_COUNT), ("--seed", self.seed, MAX_SEED),
+                                  ("--workers", self.workers, MAX_THREADS), ("--video", self.video, MAX_COUNT)):
+            check_int(flag, value, 0, high)
         if self.out is None:
             self.out = str(default_demo_path(self.robot, self.controller))
         return self
@@ -219,6 +222,9 @@ def collect(cfg: CollectConfig) -> CollectResult:
 
 
 def _check_writable(out: Path) -> None:
+    from xrobot.safeio import check_out_path
+
+    check_out_path("--out", out, directory=False)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -91,7 +91,14 @@ def policy_from_run(run_dir: str | Path, device: str = "cpu"):
     if not run.checkpoint.exists():
         status = run.read_status().get("state", "no status.json")
         raise XRobotError(f"{str(run.path)!r} has no checkpoint.pt (run status: {status})")
-    return load_policy(run.checkpoint, device=device)
+    try:
+        return load_policy(run.checkpoint, device=device)
+    except XRobotError:
+        raise
+    except Exception as e:  # truncated or not a checkpoint: torch's own message runs to many lines
+        first = (str(e).strip().splitlines() or [""])[0][:200]
+        raise XRobotError(f"checkpoint {str(run.checkpoint)!r} is damaged or not an xrobot checkpoint "
+                          f"({type(e).__name__}: {first}); rerun the transfer with --overwrite") from None
 
 
 def _load_builtin() -> None:

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from xrobot.errors import XRobotError
+from xrobot.errors import MAX_COUNT, MAX_SEED, MAX_THREADS, XRobotError, check_int
 from xrobot.report import RunDir, epoch_progress
 
 if TYPE_CHECKING:  # xrobot.methods imports this package's options
@@ -199,6 +199,8 @@ def check_run_options(cfg: Any, domain_cls: type[Domain]) -> "Method":
     for name, low in (("seed", 0), ("episodes", 1), ("demos", 1), ("threads", 1), ("source_episodes", 0),
                       ("video", 0)):
         _check_count(name, getattr(cfg, name), low)
+    if isinstance(getattr(cfg, "workers", None), int):
+        check_int("--workers", cfg.workers, 1, MAX_THREADS)
     if not cfg.lam >= 0:  # also refuses NaN
         raise XRobotError(f"--lam must be >= 0, got {cfg.lam}")
     if not cfg.use_bc and cfg.lam == 0:
@@ -206,7 +208,22 @@ def check_run_options(cfg: Any, domain_cls: type[Domain]) -> "Method":
     resolve_device(cfg.device)  # a GPU asked for and absent: refused now, not after writing the run
     if Path(cfg.data_dir).exists() and not Path(cfg.data_dir).is_dir():
         raise XRobotError(f"--data-dir {cfg.data_dir!r} is a file, not a directory of demo files")
+    from xrobot.safeio import check_out_path
+
+    check_out_path("--data-dir", cfg.data_dir)
+    if cfg.out:
+        _check_out_dir(cfg.out)
     return method
+
+
+def _check_out_dir(out: str) -> None:
+    """``--out`` may be absent or a directory; a path below a file is refused (a file itself is
+    refused by the run's claim, which names what it is)."""
+    from xrobot.safeio import check_out_path
+
+    path = Path(out)
+    if not (path.exists() and not path.is_dir()):
+        check_out_path("--out", path)
 
 
 def _check_count(name: str, value: Any, low: int) -> None:
@@ -214,10 +231,8 @@ def _check_count(name: str, value: Any, low: int) -> None:
     flag = f"--{name.replace('_', '-')}"
     if value is None:
         return
-    if not isinstance(value, int) or isinstance(value, bool):
-        raise XRobotError(f"{flag} must be an integer, got {value!r}")
-    if value < low:
-        raise XRobotError(f"{flag} must be >= {low}, got {value}")
+    high = MAX_SEED if name == "seed" else MAX_THREADS if name in ("threads", "workers") else MAX_COUNT
+    check_int(flag, value, low, high)
 
 
 def check_evaluation_options(episodes: int, video: int | None, seed: int) -> None:

@@ -84,6 +84,21 @@ class RunDir:
         out.parent.mkdir(parents=True, exist_ok=True)
         return write_json(out, result, default=_json_default)
 
+    def kind(self) -> str | None:
+        """``"robot"`` or ``"maze"``: which pipeline wrote this run (its config.json's key); None
+        when it has no config.json."""
+        if not self.config.is_file():
+            return None
+        return "maze" if "maze_transfer" in self.read_config() else "robot"
+
+    def check_kind(self, kind: str, command: str) -> None:
+        """Refuse (one line) a run of the other pipeline, pointing to ``command``'s counterpart."""
+        have = self.kind()
+        if have is not None and have != kind:
+            other = "xrobot maze evaluate" if have == "maze" else "xrobot evaluate"
+            raise XRobotError(f"{str(self.path)!r} is a {have} run, not a {kind} run; `{command}` evaluates "
+                              f"{kind} runs; use `{other} {self.path}`")
+
     def lock(self) -> RunLock:
         """This run directory's lock (:class:`xrobot.safeio.RunLock`), not yet taken."""
         return RunLock(self.path)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from xrobot.errors import XRobotError, bad_choice
-from xrobot.safeio import DamagedFileError, read_json
+from xrobot.safeio import DamagedFileError, check_out_path, read_json
 from xrobot.table.spec import Family, Table, Variant, get_family
 
 __all__ = ["Cell", "TableRun", "plan_table", "run_table", "BACKENDS"]
@@ -75,6 +75,7 @@ def plan_table(table: Table, protocol: str = "cpu", seeds: list[int] | None = No
     if not seeds or any(s < 0 for s in seeds):
         raise XRobotError(f"--seeds must be non-negative integers, got {seeds}")
     root = Path(out or Path("runs") / "tables" / f"{table.name}_{protocol}")
+    check_out_path("--out", root)
     variants = table.variants + (family.calibration_variants() if table.calibration else ())
     chosen_rows = [r for r in table.rows if rows is None or family.row_label(r) in rows]
     if rows is not None and len(chosen_rows) != len(rows):
