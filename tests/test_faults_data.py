@@ -570,3 +570,37 @@ def test_the_gym_envs_refuse_options_contradicting_their_id_and_non_finite_actio
         np.testing.assert_array_equal(env.unwrapped.data.qpos, before)  # nothing stepped, nothing reset
     finally:
         env.close()
+
+
+def test_kill_9_of_a_table_leaves_no_cell_running(tmp_path):
+    """``kill -9`` of a table's own process (no handler runs): its cells get SIGTERM from the
+    kernel (PR_SET_PDEATHSIG), stop as an interrupted run does, and none runs on as an orphan."""
+    import os
+    import signal
+    import time
+
+    from test_table import DRIVER, SLOW_FAMILY
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the parent-death signal is Linux's")
+    (tmp_path / "slow_family.py").write_text(SLOW_FAMILY)
+    (tmp_path / "driver.py").write_text(DRIVER)
+    table = subprocess.Popen([sys.executable, str(tmp_path / "driver.py"), str(tmp_path)])
+    deadline = time.time() + 120
+    while len(list(tmp_path.glob("started-*"))) < 2 and time.time() < deadline and table.poll() is None:
+        time.sleep(0.2)
+    started = sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("started-*"))
+    assert len(started) == 2
+    table.send_signal(signal.SIGKILL)
+    table.wait(timeout=30)
+    deadline = time.time() + 60
+    alive = set(started)
+    while alive and time.time() < deadline:
+        for pid in list(alive):
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                alive.discard(pid)
+        time.sleep(0.2)
+    assert not alive, f"cells {sorted(alive)} outlived their killed table"
+    assert sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("interrupted-*")) == started
