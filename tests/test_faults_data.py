@@ -604,3 +604,29 @@ def test_kill_9_of_a_table_leaves_no_cell_running(tmp_path):
         time.sleep(0.2)
     assert not alive, f"cells {sorted(alive)} outlived their killed table"
     assert sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("interrupted-*")) == started
+
+
+def test_a_run_killed_mid_write_keeps_a_whole_status_and_reruns(tmp_path, monkeypatch):
+    """A kill during an atomic write leaves the old status whole and a temporary file, which a
+    rerun (or --overwrite) treats as the run's own leftover, not as a foreign file."""
+    import os
+
+    from xrobot.report import RunDir
+
+    run = RunDir(tmp_path / "run").create()
+    run.set_status("running", phases=["data"])
+    whole = run.status.read_bytes()
+
+    def killed(src, dst):
+        raise KeyboardInterrupt  # the moment between the temporary file and the rename
+
+    monkeypatch.setattr(os, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        run.set_status("complete")
+    monkeypatch.undo()
+    assert run.status.read_bytes() == whole and run.read_status()["state"] == "running"
+    fresh = RunDir(tmp_path / "new").create()
+    (fresh.path / ".config.json.abc123.tmp").write_text('{"tran')  # killed before its first config
+    assert fresh.is_empty()
+    fresh.clear()
+    assert [p.name for p in fresh.path.iterdir()] == []

@@ -33,10 +33,16 @@ class RunDir:
     RUN_FILES = ("config.json", "status.json", "checkpoint.pt", "aligned.pt", "align_state.pt", "metrics.json",
                  "report.html", "latent.svg", "diagnosis.json", "action_transfer.json", "videos", "evaluations")
 
+    def _leftover(self, name: str) -> bool:
+        """The lock file, or a temporary file of an atomic write cut short (``.status.json.*.tmp``)."""
+        return name == LOCK_FILE or (name.startswith(".") and name.endswith(".tmp")
+                                     and any(name.startswith(f".{f}.") for f in self.RUN_FILES))
+
     def is_empty(self) -> bool:
-        """Absent, or empty but for its lock file (a new run that stopped before its config)."""
+        """Absent, or empty but for its lock file and leftovers of writes cut short (a new run
+        killed before its config was written)."""
         return not self.path.exists() or (self.path.is_dir() and
-                                          all(p.name == LOCK_FILE for p in self.path.iterdir()))
+                                          all(self._leftover(p.name) for p in self.path.iterdir()))
 
     def clear(self) -> None:
         """Remove the run's own files (:data:`RUN_FILES`), nothing else of the directory."""
@@ -48,6 +54,9 @@ class RunDir:
                 shutil.rmtree(target)
             elif target.exists():
                 target.unlink()
+        for p in self.path.iterdir():
+            if p.name != LOCK_FILE and self._leftover(p.name):  # the lock file stays: it may be held
+                p.unlink()
 
     def create(self) -> "RunDir":
         try:
