@@ -630,3 +630,24 @@ def test_a_run_killed_mid_write_keeps_a_whole_status_and_reruns(tmp_path, monkey
     assert fresh.is_empty()
     fresh.clear()
     assert [p.name for p in fresh.path.iterdir()] == []
+
+
+def test_a_damaged_export_or_table_manifest_is_one_line(export_space, capsys):
+    from xrobot.export.lerobot import MANIFEST
+    from xrobot.table.owner import TABLE_MANIFEST
+
+    src = export_space / "data" / "Sawyer_osc.hdf5"
+    out = export_space / "ds"
+    assert _run(["export", src, "--out", out, "--no-progress"], capsys)[0] == 0
+    (out / MANIFEST).write_text('{"files": ["meta/in')
+    for extra in ([], ["--overwrite"]):
+        _refused(["export", src, "--out", out, "--no-progress", *extra], capsys, export_space,
+                 "export manifest '" + str(out / MANIFEST) + "' is damaged (not valid JSON")
+    (out / MANIFEST).write_text(json.dumps({"files": ["../data/notes.txt"]}))  # not an export's own
+    _refused(["export", src, "--out", out, "--overwrite", "--no-progress"], capsys, export_space,
+             "names '../data/notes.txt', outside")
+    table = export_space / "t4"
+    table.mkdir()
+    (table / TABLE_MANIFEST).write_text("[]")
+    _refused([*TABLE, "--out", table, "--report-only"], capsys, export_space,
+             "table manifest '" + str(table / TABLE_MANIFEST) + "' is damaged (it holds JSON a list")

@@ -77,25 +77,30 @@ def write_json(path: str | os.PathLike, value: Any, indent: int | None = 2,
     return write_text_atomic(path, json.dumps(value, indent=indent, default=default))
 
 
-def read_json(path: str | os.PathLike, expect: type | None = dict, what: str = "") -> Any:
+#: What to do about a damaged file of a run directory (the usual reader's).
+RUN_FILE_HINT = "rerun with --overwrite to replace the run, or remove the file"
+
+
+def read_json(path: str | os.PathLike, expect: type | None = dict, what: str = "",
+              hint: str = RUN_FILE_HINT) -> Any:
     """The JSON in ``path``; a damaged file (empty, truncated, not UTF-8 or JSON, or not of type
-    ``expect``) raises :class:`DamagedFileError`, one line naming the file. A missing file raises
-    FileNotFoundError as ``open`` does (the callers that allow one check first)."""
+    ``expect``) raises :class:`DamagedFileError`, one line naming the file (``what``) and ending
+    with ``hint``. A missing file raises FileNotFoundError as ``open`` does (the callers that
+    allow one check first)."""
     path = Path(path)
     name = what or path.name
     try:
         value = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         why = "it is empty" if path.stat().st_size == 0 else f"not valid JSON: {getattr(e, 'msg', e)}"
-        raise DamagedFileError(f"{name} {str(path)!r} is damaged ({why}); rerun with --overwrite to "
-                               f"replace the run, or remove the file") from None
+        raise DamagedFileError(f"{name} {str(path)!r} is damaged ({why}); {hint}") from None
     except IsADirectoryError:
         raise DamagedFileError(f"{name} {str(path)!r} is a directory, not a JSON file") from None
     if expect is not None and not isinstance(value, expect):
         kind = {list: "a list", str: "a string", int: "a number", float: "a number", bool: "a boolean",
                 type(None): "null", dict: "an object"}.get(type(value), type(value).__name__)
         raise DamagedFileError(f"{name} {str(path)!r} is damaged (it holds JSON {kind}, not "
-                               f"{'an object' if expect is dict else expect.__name__})")
+                               f"{'an object' if expect is dict else expect.__name__}); {hint}")
     return value
 
 

@@ -347,7 +347,8 @@ def _manifest(out: Path) -> dict | None:
 
     if not (out / MANIFEST).is_file():
         return None
-    return read_json(out / MANIFEST, what="export manifest")
+    return read_json(out / MANIFEST, what="export manifest",
+                     hint="what the export wrote there is unknown; choose another --out")
 
 
 def _own_files(out: Path, manifest: dict) -> set[Path]:

@@ -53,7 +53,8 @@ def check_table_dir(run, report_only: bool = False) -> None:
         return
     want = _spec(run)
     if (out / TABLE_MANIFEST).exists():
-        have = read_json(out / TABLE_MANIFEST, what="table manifest")
+        have = read_json(out / TABLE_MANIFEST, what="table manifest",
+                         hint="which table it holds is unknown; choose another --out")
         # another protocol of the same table is left to its cells' own check, which names the options
         if (have.get("table"), have.get("family")) != (want["table"], want["family"]):
             raise XRobotError(f"--out {str(out)!r} holds table {have.get('table')!r} (protocol "
