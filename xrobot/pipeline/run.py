@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from xrobot.errors import XRobotError
+from xrobot.errors import MAX_COUNT, MAX_SEED, MAX_THREADS, XRobotError, check_int
 from xrobot.report import RunDir, epoch_progress
 
 if TYPE_CHECKING:  # xrobot.methods imports this package's options
@@ -202,6 +202,8 @@ def check_run_options(cfg: Any, domain_cls: type[Domain]) -> "Method":
     for name, low in (("seed", 0), ("episodes", 1), ("demos", 1), ("threads", 1), ("source_episodes", 0),
                       ("video", 0)):
         _check_count(name, getattr(cfg, name), low)
+    if isinstance(getattr(cfg, "workers", None), int):
+        check_int("--workers", cfg.workers, 1, MAX_THREADS)
     if not cfg.lam >= 0:  # also refuses NaN
         raise XRobotError(f"--lam must be >= 0, got {cfg.lam}")
     if not cfg.use_bc and cfg.lam == 0:
@@ -209,7 +211,22 @@ def check_run_options(cfg: Any, domain_cls: type[Domain]) -> "Method":
     resolve_device(cfg.device)  # a GPU asked for and absent: refused now, not after writing the run
     if Path(cfg.data_dir).exists() and not Path(cfg.data_dir).is_dir():
         raise XRobotError(f"--data-dir {cfg.data_dir!r} is a file, not a directory of demo files")
+    from xrobot.safeio import check_out_path
+
+    check_out_path("--data-dir", cfg.data_dir)
+    if cfg.out:
+        _check_out_dir(cfg.out)
     return method
+
+
+def _check_out_dir(out: str) -> None:
+    """``--out`` may be absent or a directory; a path below a file is refused (a file itself is
+    refused by the run's claim, which names what it is)."""
+    from xrobot.safeio import check_out_path
+
+    path = Path(out)
+    if not (path.exists() and not path.is_dir()):
+        check_out_path("--out", path)
 
 
 def _check_count(name: str, value: Any, low: int) -> None:
@@ -217,10 +234,8 @@ def _check_count(name: str, value: Any, low: int) -> None:
     flag = f"--{name.replace('_', '-')}"
     if value is None:
         return
-    if not isinstance(value, int) or isinstance(value, bool):
-        raise XRobotError(f"{flag} must be an integer, got {value!r}")
-    if value < low:
-        raise XRobotError(f"{flag} must be >= {low}, got {value}")
+    high = MAX_SEED if name == "seed" else MAX_THREADS if name in ("threads", "workers") else MAX_COUNT
+    check_int(flag, value, low, high)
 
 
 def check_evaluation_options(episodes: int, video: int | None, seed: int) -> None:
@@ -238,26 +253,36 @@ def run_pipeline(cfg: Any, domain: Domain) -> dict:
 
 
 def _run(cfg: Any, domain: Domain) -> dict:
-    from xrobot import __version__
-    from xrobot.core.data import fit_normalizers
-    from xrobot.methods.latent import load_checkpoint, read_alignment_meta
-    from xrobot.core.runtime import resolve_device, seed_everything
     from xrobot.methods import get_method
 
     method = get_method(cfg.method)
     settings = method.training_config(cfg, domain)
     domain.check_data()
     run = RunDir(cfg.out)
-    if _claim(run, cfg, settings, domain) == "complete":
+    # checked first without touching the directory, so that a refusal writes nothing
+    if _claim(run, cfg, settings, domain, clear=False) == "complete":
         print(f"{run.path} is already complete with these options: its results stand (--overwrite reruns it)",
               file=sys.stderr)
-        return json.loads(run.metrics.read_text())
+        return run.read_metrics()
     run.create()
+    # one process per run directory, for the run's lifetime (released however this process ends)
+    with run.lock():
+        if _claim(run, cfg, settings, domain) == "complete":  # another process finished it meanwhile
+            return run.read_metrics()
+        return _run_locked(cfg, domain, method, settings, run)
+
+
+def _run_locked(cfg: Any, domain: Domain, method: Any, settings: Any, run: RunDir) -> dict:
+    from xrobot import __version__
+    from xrobot.core.data import fit_normalizers
+    from xrobot.core.runtime import resolve_device, seed_everything
+    from xrobot.methods.latent import load_checkpoint, read_alignment_meta
+
     # an unfinished run here continues (checked before anything in the directory is overwritten)
     resumed = (method.unfinished_alignment(run, settings, domain.alignment_key(), announce=cfg.progress)
                if method.resumable and not cfg.align_from else None)
-    run.config.write_text(json.dumps({domain.config_key: asdict(cfg), "align": settings.to_dict(),
-                                      **domain.config_record(), "xrobot_version": __version__}, indent=2))
+    run.write_config({domain.config_key: asdict(cfg), "align": settings.to_dict(),
+                      **domain.config_record(), "xrobot_version": __version__})
     run.set_status("running", phases=[])
     metrics: dict = {**domain.metrics_header(), "config": asdict(cfg), "phases": {}, "xrobot_version": __version__}
     t = Training(cfg, domain, method, settings, run, metrics)
@@ -321,6 +346,7 @@ def _claim(run: RunDir, cfg: Any, settings: Any, domain: Domain, clear: bool = T
     ``"resume"`` (an unfinished run of the same options) or ``"complete"`` (a finished one); a
     directory that is not a run, or a run of other options without ``--overwrite``, is refused."""
     from xrobot.options import config_differences
+    from xrobot.safeio import DamagedFileError
 
     if run.is_empty():
         return "new"
@@ -328,9 +354,17 @@ def _claim(run: RunDir, cfg: Any, settings: Any, domain: Domain, clear: bool = T
         raise XRobotError(f"--out {str(run.path)!r} exists and is not an xrobot run directory (no config.json); "
                           f"choose another --out")
     try:
-        saved = json.loads(run.config.read_text())
-    except (OSError, ValueError) as e:
-        raise XRobotError(f"--out {str(run.path)!r}: its config.json is unreadable ({e}); choose another --out") from None
+        saved = run.read_config()  # a damaged or non-object config.json: one line naming it
+        state = run.read_status().get("state", "unknown")
+    except OSError as e:
+        raise XRobotError(f"--out {str(run.path)!r}: its config.json is unreadable ({e.strerror or e}); "
+                          f"choose another --out") from None
+    except DamagedFileError:
+        if not cfg.overwrite:
+            raise
+        if clear:  # a damaged run is replaced only when asked to, as any other
+            run.clear()
+        return "new"
     fresh = type(cfg)()  # the field defaults, for options an older run did not record
     defaults = {f: getattr(fresh, f) for f in cfg.__dataclass_fields__}
     labels = ("run", "now")
@@ -340,7 +374,6 @@ def _claim(run: RunDir, cfg: Any, settings: Any, domain: Domain, clear: bool = T
         # (a training field the run predates had its default then)
         diff = config_differences(settings.to_dict(), saved.get("align", {}), defaults=type(settings)().to_dict(),
                                   ignore=("device",), labels=labels)
-    state = run.read_status().get("state", "unknown")
     if cfg.overwrite:
         if clear:
             run.clear()
