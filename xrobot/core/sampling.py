@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
 from xrobot.errors import XRobotError
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["IndexStream", "draw_batches", "epoch_batches", "steps_per_epoch", "check_epoch_bounds"]
 
@@ -66,8 +69,8 @@ def draw_batches(streams: list[IndexStream], steps: int) -> np.ndarray:
     return out
 
 
-def epoch_batches(streams: list[IndexStream], steps: int, device: "torch.device",
-                  chunk: int = 1024) -> Iterator["torch.Tensor"]:
+def epoch_batches(streams: list[IndexStream], steps: int, device: torch.device,
+                  chunk: int = 1024) -> Iterator[torch.Tensor]:
     """The ``steps`` batches of an epoch, one ``[len(streams), batch]`` index tensor on ``device``
     per step, drawn by :func:`draw_batches` and uploaded ``chunk`` steps at a time (memory stays
     bounded however long the epoch is)."""
