@@ -579,17 +579,11 @@ def test_kill_9_of_a_table_leaves_no_cell_running(tmp_path):
     import signal
     import time
 
-    from test_table import DRIVER, SLOW_FAMILY
+    from test_table import start_slow_table
 
     if not sys.platform.startswith("linux"):
         pytest.skip("the parent-death signal is Linux's")
-    (tmp_path / "slow_family.py").write_text(SLOW_FAMILY)
-    (tmp_path / "driver.py").write_text(DRIVER)
-    table = subprocess.Popen([sys.executable, str(tmp_path / "driver.py"), str(tmp_path)])
-    deadline = time.time() + 120
-    while len(list(tmp_path.glob("started-*"))) < 2 and time.time() < deadline and table.poll() is None:
-        time.sleep(0.2)
-    started = sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("started-*"))
+    table, started = start_slow_table(tmp_path)
     assert len(started) == 2
     table.send_signal(signal.SIGKILL)
     table.wait(timeout=30)

@@ -141,11 +141,9 @@ if __name__ == "__main__":  # the spawned workers import this file again
 '''
 
 
-def test_a_killed_local_table_interrupts_its_running_cells_and_starts_no_more(tmp_path):
-    """`kill` on a table (SIGTERM: what a scheduler or a timeout sends, which reaches only the
-    table's own process) must stop the cells running in its workers, each the way Ctrl-C stops a
-    run, and leave no worker running on."""
-    import os
+def start_slow_table(tmp_path):
+    """A two-jobs table of slow fake cells in a process of its own (``DRIVER``), once two of its
+    cells have started (or two minutes have passed): the process and the cells that started."""
     import subprocess
     import sys
     import time
@@ -156,7 +154,16 @@ def test_a_killed_local_table_interrupts_its_running_cells_and_starts_no_more(tm
     deadline = time.time() + 120
     while len(list(tmp_path.glob("started-*"))) < 2 and time.time() < deadline and table.poll() is None:
         time.sleep(0.2)
-    started = sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("started-*"))
+    return table, sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("started-*"))
+
+
+def test_a_killed_local_table_interrupts_its_running_cells_and_starts_no_more(tmp_path):
+    """`kill` on a table (SIGTERM: what a scheduler or a timeout sends, which reaches only the
+    table's own process) must stop the cells running in its workers, each the way Ctrl-C stops a
+    run, and leave no worker running on."""
+    import os
+
+    table, started = start_slow_table(tmp_path)
     assert len(started) == 2, "two cells at a time should have started"
     table.terminate()
     assert table.wait(timeout=90) == 130

@@ -232,15 +232,19 @@ class DemoWriter:
         return XRobotError(f"cannot write demo file {str(self.path)!r}: {e.strerror or e}; it was left as it "
                            f"was before this batch")
 
-    def _abandon(self) -> None:
-        """After a write error: drop the working copy (the file keeps its last commit) and the lock."""
-        self._failed = True
+    def _drop_working_copy(self) -> None:
+        """Close and delete the working copy; the file keeps its last commit."""
         if self._h5 is not None:
             with contextlib.suppress(Exception):
                 self._h5.close()
             self._h5 = None
         with contextlib.suppress(OSError):
             self.work.unlink()
+
+    def _abandon(self) -> None:
+        """After a write error: drop the working copy (the file keeps its last commit) and the lock."""
+        self._failed = True
+        self._drop_working_copy()
         self._lock.release()
 
     def _written(self) -> None:
@@ -397,11 +401,7 @@ class DemoWriter:
             self.commit()
         finally:
             if self._h5 is not None:  # nothing to commit: the copy goes
-                with contextlib.suppress(Exception):
-                    self._h5.close()
-                self._h5 = None
-                with contextlib.suppress(OSError):
-                    self.work.unlink()
+                self._drop_working_copy()
             self._lock.release()
 
     def __enter__(self):
