@@ -275,10 +275,10 @@ def collect(cfg: MazeCollectConfig) -> MazeCollectResult:
                 kept[k] += 1
                 bar.update(1)
                 if render and ep.frames:
-                    from xrobot.video import caption, write_mp4
+                    from xrobot.video import write_mp4
 
-                    frames = [caption(f, f"{cfg.maze}/{cfg.domain} goal {k} {name}") for f in ep.frames[::2]]
-                    result.videos.append(write_mp4(video_dir / f"{name}.mp4", frames, fps=50))
+                    # the raw camera frames, no caption: they are exported as a data set's images
+                    result.videos.append(write_mp4(video_dir / f"{name}.mp4", ep.frames[::2], fps=50))
                     videos_done += 1
     except KeyboardInterrupt:
         result.interrupted = True

@@ -66,6 +66,72 @@ def test_video_is_h264(small_collection):
         assert sum(1 for _ in c.decode(video=0)) > 30
 
 
+def _decoded(path) -> np.ndarray:
+    import av
+
+    with av.open(str(path)) as c:
+        return np.stack([fr.to_ndarray(format="rgb24") for fr in c.decode(video=0)])
+
+
+def rendered_first_frame(path, demo: str, size: int) -> np.ndarray:
+    """The camera image of ``demo``'s first stored state, rendered afresh from the file."""
+    with DemoFile(path) as f:
+        env = make_env_from_args(f.env_args, render=True, image_size=size)
+        env.set_task(int(f[demo].attrs[S.DEMO_TASK]))
+        env.reset()
+        env.set_state(f[demo][S.STATES][0])
+        frame = env.render_frame()
+    env.close()
+    return frame
+
+
+def test_demo_video_frames_are_the_raw_render(small_collection):
+    """A demo video is the camera image and nothing else: frame 0 is the render of the demo's first
+    state up to H.264's loss, no caption drawn on it (a caption darkened the top rows to 0.35 and
+    wrote the task id there, which a vision policy trained on the export could read)."""
+    video = small_collection.videos[0]
+    frames = _decoded(video)
+    raw = rendered_first_frame(small_collection.path, video.stem, 128).astype(float)
+    assert frames.shape[1:] == raw.shape == (128, 128, 3)
+    with DemoFile(small_collection.path) as f:
+        assert len(frames) == f[video.stem].attrs[S.NUM_SAMPLES] + 1  # one before every action, one after
+    diff = np.abs(frames[0].astype(float) - raw)
+    band = 128 // 12
+    # crf 23 leaves a mean error of 2-4 levels on these 128 px frames; the old caption's band moved its
+    # rows by ~95 levels (the whole frame's mean by ~10)
+    for rows in (slice(None), slice(0, band), slice(128 - band, None)):
+        assert diff[rows].mean() < 6.0, (rows, diff[rows].mean())
+
+
+def test_lerobot_export_images_are_the_raw_render(small_collection, tmp_path):
+    """The exported ``observation.images.*`` frame 0 is the same raw render (no text in the pixels)."""
+    pytest.importorskip("pyarrow")
+    from xrobot.export import export_lerobot
+
+    video = small_collection.videos[0]
+    res = export_lerobot(small_collection.path, tmp_path / "ds", videos="only")
+    assert res.episodes == 1 and res.video_keys == ["observation.images.frontview"]
+    frames = _decoded(tmp_path / "ds" / "videos" / res.video_keys[0] / "chunk-000" / "file-000.mp4")
+    raw = rendered_first_frame(small_collection.path, video.stem, 128).astype(float)
+    diff = np.abs(frames[0].astype(float) - raw)
+    band = 128 // 12
+    for rows in (slice(None), slice(0, band), slice(128 - band, None)):
+        assert diff[rows].mean() < 6.0, (rows, diff[rows].mean())
+
+
+def test_a_caption_is_a_strip_below_the_untouched_image():
+    """Report videos' captions: the camera image comes through pixel for pixel, the text lies in an
+    added strip of even height (H.264 in yuv420p) below it."""
+    from xrobot.video import caption
+
+    frame = np.random.default_rng(0).integers(0, 256, (64, 96, 3), dtype=np.uint8)
+    out = caption(frame, "UR5e task 4 ep 0 SUCCESS", (80, 255, 80))
+    assert out.shape[0] > 64 and out.shape[0] % 2 == 0 and out.shape[1:] == frame.shape[1:]
+    np.testing.assert_array_equal(out[:64], frame)
+    strip = out[64:]
+    assert (strip[..., 1] > 200).any()  # the green text is drawn, in the strip only
+
+
 def test_resume_collects_only_what_is_missing(small_collection, tmp_path):
     import shutil
 

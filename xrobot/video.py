@@ -1,4 +1,5 @@
-"""H.264 mp4 videos (yuv420p, so every browser plays them) and frame captions."""
+"""H.264 mp4 videos (yuv420p, so every browser plays them) and captions for the videos a person
+watches (a strip below the camera image; data set videos carry none)."""
 
 from __future__ import annotations
 
@@ -53,17 +54,21 @@ def top_level_boxes(path: str | os.PathLike) -> list[str]:
 
 
 def caption(frame: np.ndarray, text: str, color: tuple[int, int, int] = (255, 255, 255)) -> np.ndarray:
-    """``frame`` with ``text`` drawn on a dark band at the top."""
+    """``frame`` with a dark strip added below it that carries ``text``: the camera image itself is
+    left as it was (no pixel of it is drawn on), so a frame of a captioned video is still the raw
+    render above the strip. For videos a person watches (evaluation reports), never for the frames
+    of a data set: a policy trained on captioned pixels could read the task from the text."""
     import cv2
 
-    out = np.array(frame, copy=True)
-    h, w = out.shape[:2]
-    band = max(14, h // 14)
-    out[:band] = (out[:band] * 0.35).astype(out.dtype)
-    scale = band / 30.0
+    image = np.asarray(frame)
+    h, w = image.shape[:2]
+    band = max(16, h // 12)
+    band += band % 2  # H.264 in yuv420p needs an even height
+    strip = np.full((band, w) + image.shape[2:], 24, dtype=image.dtype)
+    scale = band / 32.0
     # shrink long captions to fit the frame's width
     width = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0]
     if width > w - 8:
         scale *= (w - 8) / width
-    cv2.putText(out, text, (4, int(band * 0.75)), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
-    return out
+    cv2.putText(strip, text, (4, int(band * 0.72)), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
+    return np.concatenate([image, strip], axis=0)

@@ -298,10 +298,11 @@ def _collect_into(writer: DemoWriter, cfg: CollectConfig, spec: EnvSpec, out: Pa
                     result.kept[k] += 1
                     bar.update(1)
                     if ep.frames and videos_done < cfg.video:
-                        from xrobot.video import caption, write_mp4
+                        from xrobot.video import write_mp4
 
-                        frames = [caption(f, f"{cfg.robot} task {k} {name}") for f in ep.frames]
-                        result.videos.append(write_mp4(video_dir / f"{name}.mp4", frames, fps=20))
+                        # the raw camera frames, no caption: the LeRobot export ships them as
+                        # observation.images.*, and text in them would tell a policy the task
+                        result.videos.append(write_mp4(video_dir / f"{name}.mp4", ep.frames, fps=20))
                         videos_done += 1
             submit_more()
     except KeyboardInterrupt:
