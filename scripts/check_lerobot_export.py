@@ -1,28 +1,36 @@
 """Check an ``xrobot export --format lerobot`` dataset with LeRobot itself, against its HDF5 file.
 
-LeRobot (0.4.x, dataset format v3.0) needs numpy >= 2 and its own torch, so it cannot live in
-xrobot's environment (numpy < 2, robosuite's pin); run this script with a Python that has
-``lerobot`` and ``h5py`` (it imports nothing of xrobot)::
+Checked against LeRobot 0.6.1 (with its ``dataset`` extra; torch 2.11.0, numpy 2.2.6, PyAV
+15.1.0, datasets 4.8.5, h5py 3.16.0) on Python 3.12.1. LeRobot 0.6 needs Python >= 3.12 and
+numpy >= 2, so it cannot live in xrobot's environment (numpy < 2, robosuite's pin); run this
+script with a Python that has ``lerobot`` and ``h5py`` (it imports nothing of xrobot)::
 
-    python3 -m venv /tmp/lerobot-venv && /tmp/lerobot-venv/bin/pip install lerobot==0.4.4 h5py
+    python3.12 -m venv /work/venv-lerobot      # e.g. ~/.pyenv/versions/3.12.1/bin/python -m venv ...
+    /work/venv-lerobot/bin/pip install 'lerobot[dataset]==0.6.*' h5py
     xrobot export data/UR5e_osc.hdf5 --format lerobot --out /tmp/ur5e_lerobot
-    /tmp/lerobot-venv/bin/python scripts/check_lerobot_export.py /tmp/ur5e_lerobot data/UR5e_osc.hdf5
+    /work/venv-lerobot/bin/python scripts/check_lerobot_export.py /tmp/ur5e_lerobot data/UR5e_osc.hdf5
 
 It loads the directory with ``lerobot.datasets.lerobot_dataset.LeRobotDataset`` (from the local
-root, no hub), and compares every frame's ``observation.state``, ``observation.environment_state``,
-``action``, ``next.reward`` / ``next.done``, task text, indices and timestamp with the demo it came
-from (the episode's ``xrobot/demo``), every camera frame with the demo's own mp4 (mean absolute
-difference of the re-encoded image, in [0, 1] units, at most ``--video-tolerance``, and no
-episode whose frames sit closer, on the pixels that move, to the mp4's frames one before or
-after than to their own), then runs a
-``torch.utils.data.DataLoader`` batch and a ``delta_timestamps`` query. Prints what it checked;
-exit status 1 on the first mismatch.
+root, no hub) and fails on any warning LeRobot logs or raises while loading (0.6 warns, for
+example, about unknown fields of ``meta/info.json``: xrobot's own metadata lies in
+``meta/xrobot.json``), and compares every frame's ``observation.state``,
+``observation.environment_state``, ``action``, ``next.reward`` / ``next.done``, task text, indices
+and timestamp with the demo it came from (the episode's ``xrobot/demo``), every camera frame with
+the demo's own mp4 (mean absolute difference of the re-encoded image, in [0, 1] units, at most
+``--video-tolerance``, and no episode whose frames sit closer, on the pixels that move, to the
+mp4's frames one before or after than to their own), then runs a ``torch.utils.data.DataLoader``
+batch and a ``delta_timestamps`` query. Prints the versions it ran with and what it checked; exit
+status 1 on the first mismatch or warning.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
+import logging
 import sys
+import warnings
 from fractions import Fraction
 from pathlib import Path
 
@@ -49,6 +57,34 @@ def _source_frames(path: Path):
         return [f.to_ndarray(format="rgb24") for f in c.decode(stream)], rate
 
 
+def _field(info, key: str):
+    """A field of ``meta.info``: a dict up to LeRobot 0.5, a ``DatasetInfo`` dataclass from 0.6 on
+    (whose dict-style access is deprecated and warns)."""
+    return info[key] if isinstance(info, dict) else getattr(info, key)
+
+
+@contextlib.contextmanager
+def _warnings_caught():
+    """Every Python warning and every logged record of level WARNING or above inside the block, as
+    text (LeRobot reports format problems through ``logging``)."""
+    caught: list[str] = []
+
+    class Collect(logging.Handler):
+        def emit(self, record):
+            caught.append(f"[{record.name}] {record.getMessage()}")
+
+    handler = Collect(level=logging.WARNING)
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        with warnings.catch_warnings(record=True) as raised:
+            warnings.simplefilter("always")
+            yield caught
+    finally:
+        root.removeHandler(handler)
+    caught.extend(f"{w.category.__name__}: {w.message} ({w.filename}:{w.lineno})" for w in raised)
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     import h5py
@@ -56,12 +92,28 @@ def main(argv=None) -> int:
     import torch
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    import lerobot
+
     root = Path(args.dataset)
-    ds = LeRobotDataset("xrobot/export-check", root=root, video_backend=args.backend)
+    print(f"Python {sys.version.split()[0]}, lerobot {lerobot.__version__}, torch {torch.__version__}, "
+          f"numpy {np.__version__}, h5py {h5py.__version__}")
+    ours = root / "meta" / "xrobot.json"
+    if not ours.is_file():
+        print(f"FAILED: {ours} is missing (exports before it kept xrobot's metadata in info.json; export again)")
+        return 1
+    x = json.loads(ours.read_text())
+    with _warnings_caught() as caught:
+        ds = LeRobotDataset("xrobot/export-check", root=root, video_backend=args.backend)
+        ds[0]
+    if caught:
+        for w in caught:
+            print(f"WARNING while loading: {w}")
+        print(f"FAILED: LeRobot warned {len(caught)} times while loading {root}")
+        return 1
+    print("loaded without warnings")
     meta = ds.meta
     info = meta.info
-    x = info["xrobot"]
-    print(f"LeRobotDataset {root}: codebase_version {info['codebase_version']}, fps {meta.fps}, "
+    print(f"LeRobotDataset {root}: codebase_version {_field(info, 'codebase_version')}, fps {meta.fps}, "
           f"robot_type {meta.robot_type!r}, {meta.total_episodes} episodes, {meta.total_frames} frames, "
           f"{meta.total_tasks} tasks, video keys {meta.video_keys}")
     print("features: " + ", ".join(f"{k} {tuple(v['shape'])}" for k, v in meta.features.items()))

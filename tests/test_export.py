@@ -1,8 +1,9 @@
 """``xrobot export --format lerobot``: the files of a LeRobot v3.0 dataset, checked without LeRobot.
 
-LeRobot itself (numpy >= 2) cannot be installed beside robosuite's numpy < 2, so loading the
-exported datasets with ``LeRobotDataset`` is ``scripts/check_lerobot_export.py``'s job, run in a
-venv of its own; here: info.json, the parquet tables' columns and values against the HDF5 file,
+LeRobot itself (0.6: Python >= 3.12, numpy >= 2) cannot be installed beside robosuite's numpy < 2,
+so loading the exported datasets with ``LeRobotDataset`` is ``scripts/check_lerobot_export.py``'s
+job, run in a venv of its own; here: info.json (LeRobot's fields only) and meta/xrobot.json, the
+parquet tables' columns and values against the HDF5 file,
 the tasks and episodes tables, the statistics, and the video's frames on the dataset's clock.
 """
 
@@ -112,7 +113,13 @@ def test_robot_file_exports_lerobot_v3_layout_with_the_hdf5_values(tmp_path):
     assert cam["info"]["video.codec"] == "h264" and cam["info"]["video.height"] == H
     for key in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
         assert feats[key]["shape"] == [1]
-    assert info["xrobot"]["task_ids"] == [0, 4] and info["xrobot"]["state_layout"]["keys"] == list(layout.keys)
+    # LeRobot's fields only (0.6 warns about and drops any other); ours lie in meta/xrobot.json
+    assert set(info) == {"codebase_version", "robot_type", "total_episodes", "total_frames", "total_tasks",
+                         "chunks_size", "data_files_size_in_mb", "video_files_size_in_mb", "fps", "splits",
+                         "data_path", "video_path", "features"}
+    ours = json.loads((out / "meta" / "xrobot.json").read_text())
+    assert ours["task_ids"] == [0, 4] and ours["state_layout"]["keys"] == list(layout.keys)
+    assert ours["source_file"] == "Sawyer_osc.hdf5" and ours["env_args"]["env_name"] == "XLift"
 
     data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet")
     assert data.column_names == ["observation.state", "observation.environment_state", "action", "next.reward",

@@ -13,7 +13,8 @@ def add_export_command(subparsers) -> None:
     p = subparsers.add_parser(
         "export", help="write a demo file as a dataset of another tool (LeRobot)",
         description=f"Write one demo file (robot or maze) as one LeRobot dataset, LeRobot's format "
-                    f"{CODEBASE_VERSION}: parquet data, meta/info.json, episodes and tasks tables, and an "
+                    f"{CODEBASE_VERSION}: parquet data, meta/info.json, episodes and tasks tables, xrobot's own "
+                    f"meta/xrobot.json, and an "
                     f"mp4 per camera where the file has videos. The HDF5 file is not changed.")
     p.add_argument("demo_file", metavar="DEMO_FILE", help="an xrobot demo file (xrobot collect / xrobot maze collect)")
     p.add_argument("--format", default="lerobot", help=f"output format: {', '.join(FORMATS)} (default lerobot)")

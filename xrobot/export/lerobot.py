@@ -3,6 +3,8 @@
 One dataset per demo file (robot or maze), written with pyarrow (the ``export`` extra) and PyAV::
 
     DIR/meta/info.json                            codebase_version "v3.0", fps, robot_type, features
+                                                  (LeRobot's fields only)
+    DIR/meta/xrobot.json                          ours: source file, task ids, layouts, env_args
     DIR/meta/tasks.parquet                        one row per task: its text (the index) and task_index
     DIR/meta/stats.json                           min / max / mean / std / count / q01-q99 per feature
     DIR/meta/episodes/chunk-000/file-000.parquet  one row per demo: length, tasks, where its rows and
@@ -16,8 +18,9 @@ Features: ``observation.state`` (the flat state of the file's ``state_layout``, 
 ``next.reward``, ``next.done``, LeRobot's own ``timestamp`` / ``frame_index`` / ``episode_index``
 / ``index`` / ``task_index``, and ``observation.images.<camera>`` where the file has videos. A
 demo's task is its block position (robot) or goal cell (maze) as text, with the xrobot task id in
-it; ``task_index`` numbers the file's tasks in id order and ``info.json``'s ``xrobot`` block maps
-it back (``task_ids``), with the source file's layout and ``env_args``.
+it; ``task_index`` numbers the file's tasks in id order and ``meta/xrobot.json`` maps it back
+(``task_ids``), with the source file's layout and ``env_args`` (a file of our own: LeRobot 0.6
+drops unknown top-level fields of ``info.json`` with a warning on every load).
 
 fps is the control frequency: robot files record robosuite's ``control_freq``; the maze files'
 gymnasium-robotics envs step 0.01 s (PointMaze) and 5 x 0.01 s (AntMaze). Videos are decoded and
@@ -46,7 +49,7 @@ from xrobot.data.hdf5 import DemoFile
 from xrobot.data.layout import StateLayout
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["CODEBASE_VERSION", "VIDEO_MODES", "ExportResult", "export_lerobot"]
+__all__ = ["CODEBASE_VERSION", "VIDEO_MODES", "XROBOT_META_PATH", "ExportResult", "export_lerobot"]
 
 #: The LeRobot dataset format written (LeRobot's ``CODEBASE_VERSION``).
 CODEBASE_VERSION = "v3.0"
@@ -61,6 +64,8 @@ MAZE_CONTROL_FREQ = {"PointMaze": 100, "AntMaze": 20}
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
+#: xrobot's own metadata (source file, task ids, layouts, env_args), beside LeRobot's info.json.
+XROBOT_META_PATH = "meta/xrobot.json"
 _QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
 
 
@@ -486,12 +491,15 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
             "total_episodes": len(episodes), "total_frames": data_rows, "total_tasks": len(tasks),
             "chunks_size": CHUNKS_SIZE, "data_files_size_in_mb": DATA_FILE_MB,
             "video_files_size_in_mb": VIDEO_FILE_MB, "fps": fps, "splits": {"train": f"0:{len(episodes)}"},
-            "data_path": DATA_PATH, "video_path": VIDEO_PATH if use_video else None, "features": features,
-            "xrobot": {"source_file": path.name, "kind": src.kind, "controller": src.controller,
-                       "task_ids": tasks, "state_layout": json.loads(src.layout.to_json()),
-                       "environment_state_layout": json.loads(env_layout.to_json()) if extra else None,
-                       "env_args": src.env_args}}
+            "data_path": DATA_PATH, "video_path": VIDEO_PATH if use_video else None, "features": features}
     (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4))
+    # our own metadata in a file of its own: LeRobot >= 0.6 drops (and warns about) unknown
+    # top-level fields of info.json, and never reads meta/xrobot.json
+    ours = {"source_file": path.name, "kind": src.kind, "controller": src.controller,
+            "task_ids": tasks, "state_layout": json.loads(src.layout.to_json()),
+            "environment_state_layout": json.loads(env_layout.to_json()) if extra else None,
+            "env_args": src.env_args}
+    (tmp / XROBOT_META_PATH).write_text(json.dumps(ours, indent=4))
     if out.exists():
         shutil.rmtree(out) if out.is_dir() else out.unlink()
     os.replace(tmp, out)
