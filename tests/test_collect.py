@@ -44,6 +44,55 @@ def test_stored_states_replay_to_stored_observations(small_collection):
                     np.testing.assert_allclose(obs[key], g[S.OBS][key][t], atol=1e-8, err_msg=f"{name} {key} t={t}")
 
 
+def test_object_is_robosuites_object_state(small_collection):
+    """robomimic's ``object`` key (its default low-dim configs ask for it) is the env's own
+    ``object-state``: cube_pos, cube_quat, gripper_to_cube_pos, before and after every action."""
+    with DemoFile(small_collection.path) as f:
+        env = make_env_from_args(f.env_args)
+        for name, g in f.iter_demos():
+            for group in (S.OBS, S.NEXT_OBS):
+                o = g[group]
+                parts = np.concatenate([o["cube_pos"][()], o["cube_quat"][()], o["gripper_to_cube_pos"][()]], axis=1)
+                np.testing.assert_array_equal(o["object"][()], parts, err_msg=f"{name} {group}")
+            env.set_task(int(g.attrs[S.DEMO_TASK]))
+            env.reset()
+            t = len(g[S.STATES]) // 2
+            obs = env.set_state(g[S.STATES][t])
+            np.testing.assert_allclose(obs["object-state"], g[S.OBS]["object"][t], atol=1e-8)
+        env.close()
+
+
+def test_env_args_name_every_task_of_the_file_and_nothing_else(small_collection):
+    """A file of tasks 0 and 4: its env_args name both, and an env rebuilt from them as robomimic
+    rebuilds it (``robosuite.make(env_name, **env_kwargs)``) resets the cube at those two blocks
+    only, each of them over 16 resets."""
+    import robosuite
+
+    import xrobot.envs  # noqa: F401  registers XLift
+    from xrobot.envs.tasks import block_xy
+
+    with DemoFile(small_collection.path) as f:
+        args = f.env_args
+        info = json.loads(f.attrs[S.ROBOSUITE_ENV_INFO])
+    kwargs = args["env_kwargs"]
+    assert kwargs["task_ids"] == [0, 4] and kwargs["task_id"] in (0, 4) and args["xrobot"]["task_id"] in (0, 4)
+    assert info["task_ids"] == [0, 4]
+    env = robosuite.make(args["env_name"], **kwargs)
+    seen = []
+    for _ in range(16):
+        env.reset()
+        xy = env.cube_pos()[:2] - env.table_offset[:2]
+        near = [k for k in range(9) if np.allclose(xy, block_xy(k), atol=0.01)]
+        assert near in ([0], [4]), (xy, near)
+        seen.append(near[0])
+    assert set(seen) == {0, 4}
+    env.set_task(8)  # told a task, it stays there
+    for _ in range(3):
+        env.reset()
+        np.testing.assert_allclose(env.cube_pos()[:2] - env.table_offset[:2], block_xy(8), atol=0.01)
+    env.close()
+
+
 def test_env_args_rebuild_with_robosuite_make(small_collection):
     import robosuite
 
@@ -140,11 +189,18 @@ def test_resume_collects_only_what_is_missing(small_collection, tmp_path):
     again = collect(CollectConfig(robot="UR5e", tasks=[0, 4], episodes=2, seed=3, out=str(path),
                                   progress=False))
     assert again.steps == 0 and again.kept == {0: 2, 4: 2}
+    import h5py
+
+    with h5py.File(path, "a") as f:  # as a run killed before it described its new task leaves it
+        args = json.loads(f[S.DATA].attrs[S.ENV_ARGS])
+        args["env_kwargs"]["task_ids"] = [4]
+        f[S.DATA].attrs[S.ENV_ARGS] = json.dumps(args)
     more = collect(CollectConfig(robot="UR5e", tasks=[4], episodes=3, seed=3, out=str(path),
                                  progress=False))
     assert more.kept == {4: 3}
     with DemoFile(path) as f:
         assert f.count_by_task() == {0: 2, 4: 3}
+        assert f.env_args["env_kwargs"]["task_ids"] == [0, 4]  # the resumed run names every task held
         attempts = sorted(int(g.attrs[S.DEMO_ATTEMPT]) for _, g in f.iter_demos([4]))
         assert len(set(attempts)) == 3  # the resumed run continued with fresh attempts
 

@@ -106,3 +106,84 @@ def test_robomimic_sequence_dataset_loads_next_obs(small_collection):
         np.testing.assert_array_equal(item["obs"][k][0], first[k])
         np.testing.assert_array_equal(item["next_obs"][k][0], first_next[k])
     np.testing.assert_array_equal(item["actions"][0], first_action.astype(np.float32))  # robomimic reads float32
+
+
+def test_robomimic_default_bc_config_reads_our_files(small_collection):
+    """robomimic 0.3's default BC config asks for the low-dim keys robot0_eef_pos, robot0_eef_quat,
+    robot0_gripper_qpos and object: our files hold every one, and its SequenceDataset reads them
+    (``object`` is the env's object-state, 10 numbers for Lift)."""
+    pytest.importorskip("robomimic.utils.obs_utils")
+    import robomimic.utils.obs_utils as ObsUtils
+    from robomimic.config import config_factory
+    from robomimic.utils.dataset import SequenceDataset
+
+    config = config_factory("bc")
+    keys = list(config.observation.modalities.obs.low_dim)
+    assert "object" in keys
+    # (initialize_obs_utils_with_config would also build image encoders: torchvision, not installed)
+    ObsUtils.initialize_obs_modality_mapping_from_dict({"low_dim": keys})
+    dataset = SequenceDataset(hdf5_path=str(small_collection.path), obs_keys=keys,
+                              dataset_keys=list(config.train.dataset_keys), load_next_obs=False,
+                              seq_length=config.train.seq_length, hdf5_cache_mode="low_dim",
+                              hdf5_use_swmr=False)
+    item = dataset[0]
+    assert item["obs"]["object"].shape == (config.train.seq_length, 10)
+    with h5py.File(small_collection.path, "r") as f:
+        first = sorted(f[S.DATA], key=lambda n: int(n[len(S.DEMO_PREFIX):]))[0]
+        np.testing.assert_array_equal(item["obs"]["object"][0], f[S.DATA][first][S.OBS]["object"][0])
+
+
+class _NoWindow:
+    """What ``mujoco.viewer.launch_passive`` returns, without a window (no display here)."""
+
+    def __init__(self, *args, **kwargs):
+        self.opt = type("Option", (), {"geomgroup": [1] * 6})()
+        self.cam = type("Camera", (), {})()
+
+    def sync(self):
+        pass
+
+    def close(self):
+        pass
+
+
+def _run_playback_script(folder, use_actions: bool, demos: list[str], monkeypatch) -> str:
+    """robosuite 1.5's own ``scripts/playback_demonstrations_from_hdf5.py``, run unmodified as its
+    ``__main__`` on ``folder/demo.hdf5`` (on-screen renderer and all), with two stand-ins: the
+    viewer's window (none can open here) and ``random.choice``, which hands it ``demos`` in turn
+    and then ends its endless loop. Returns what it printed."""
+    import contextlib
+    import io
+    import random
+    import runpy
+
+    import mujoco.viewer
+    import robosuite
+
+    import xrobot.envs  # noqa: F401  registers XLift, as a user's `import xrobot.envs` does
+
+    script = __import__("pathlib").Path(robosuite.__file__).parent / "scripts" / "playback_demonstrations_from_hdf5.py"
+    order = iter(demos)
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", _NoWindow)
+    monkeypatch.setattr(random, "choice", lambda seq: next(order))
+    monkeypatch.setattr(sys, "argv", [str(script), "--folder", str(folder)] + (["--use-actions"] if use_actions else []))
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(StopIteration):
+        runpy.run_path(str(script), run_name="__main__")
+    return out.getvalue()
+
+
+def test_robosuites_own_playback_script_replays_our_files(small_collection, tmp_path, monkeypatch):
+    """The file carries what the script reads (data.attrs env and env_info as robosuite's
+    collect_human_demonstrations.py writes them, each demo's model_file): it builds the env with
+    its own robosuite.make arguments, and with --use-actions replays every demo's actions with no
+    state leaving the stored one (it prints a warning for any step whose state differs at all)."""
+    (tmp_path / "demo.hdf5").symlink_to(small_collection.path)  # the script reads FOLDER/demo.hdf5
+    with h5py.File(small_collection.path, "r") as f:
+        assert f[S.DATA].attrs[S.ROBOSUITE_ENV] == "XLift"
+        demos = list(f[S.DATA].keys())
+    printed = _run_playback_script(tmp_path, True, demos, monkeypatch)
+    assert printed.count("Playing back random episode") == len(demos) + 1  # every demo, then the stop
+    assert "diverged" not in printed, printed[:2000]
+    printed = _run_playback_script(tmp_path, False, demos[:1], monkeypatch)  # states set one by one
+    assert printed.count("Playing back random episode") == 2

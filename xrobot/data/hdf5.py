@@ -209,6 +209,15 @@ class DemoWriter:
         stats.record(ep)
         self.data.attrs[S.STATS_PREFIX + str(ep.task_id)] = json.dumps(stats.__dict__)
 
+    def describe_env(self, attrs: dict[str, str]) -> None:
+        """Set the ``data/`` attributes that describe the file's environment to other tools
+        (``env_args`` for robomimic, ``env`` / ``env_info`` for robosuite's scripts); rewritten as
+        the file's set of tasks grows, so they name the tasks it holds."""
+        for key, value in attrs.items():
+            if self.data.attrs.get(key) != value:
+                self.data.attrs[key] = value
+        self.f.flush()
+
     def add(self, ep: Episode) -> str:
         """Write one successful episode and return its group name."""
         names = self.demo_names()

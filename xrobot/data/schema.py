@@ -2,7 +2,8 @@
 
 The layout is robomimic's, so robomimic and robosuite tools read the files as they are:
 
-    data/                      attrs: env_args (JSON), total, + the FILE_* attributes below
+    data/                      attrs: env_args (JSON), env + env_info (robosuite's), total,
+                               + the FILE_* attributes below
       demo_<i>/                attrs: num_samples, model_file, + the DEMO_* attributes below
         actions   [T, A]       the expert's actions, float64: exactly what was applied, so the
                                stored states replay from them (float32 rounding made a replayed
@@ -10,7 +11,9 @@ The layout is robomimic's, so robomimic and robosuite tools read the files as th
         states    [T, S]       flat MuJoCo states (robosuite's sim.get_state().flatten())
         rewards   [T]          robosuite's sparse Lift reward
         dones     [T]          1 at the last step
-        obs/<key> [T, ...]     robosuite observations before each action
+        obs/<key> [T, ...]     robosuite observations before each action; ``object`` is
+                               robomimic's name for the env's ``object-state`` (cube_pos,
+                               cube_quat, gripper_to_cube_pos)
         next_obs/<key> [T, ...]  the observations after each action (robomimic's offline-RL
                                algorithms read them: SequenceDataset(load_next_obs=True))
     mask/task_<k>              names of the demos of task k (robomimic filter keys)
@@ -29,6 +32,11 @@ DONES = "dones"
 
 # data/ attributes
 ENV_ARGS = "env_args"
+# robosuite's own demo attributes (its collect_human_demonstrations.py writes them, its
+# playback_demonstrations_from_hdf5.py reads them): the env's name, and JSON keyword arguments for
+# robosuite.make (``env_name`` included) without those the playback script passes itself
+ROBOSUITE_ENV = "env"
+ROBOSUITE_ENV_INFO = "env_info"
 TOTAL = "total"
 FILE_ROBOT = "robot"
 FILE_CONTROLLER = "controller"

@@ -100,6 +100,32 @@ def _worker_env(spec: EnvSpec):
     return _ENV
 
 
+#: Observations stored under robomimic's names, from the env observable each copies: robomimic's
+#: ``EnvRobosuite`` calls robosuite's ``object-state`` ``object`` (for Lift, cube_pos, cube_quat and
+#: gripper_to_cube_pos concatenated), the key its default low-dim configs ask for.
+ROBOMIMIC_OBS = {"object": "object-state"}
+
+#: Keyword arguments that robosuite's ``playback_demonstrations_from_hdf5.py`` passes to
+#: ``robosuite.make`` itself, so a file's ``env_info`` must not repeat them.
+PLAYBACK_SCRIPT_KWARGS = ("has_renderer", "has_offscreen_renderer", "ignore_done", "use_camera_obs",
+                          "reward_shaping", "control_freq")
+
+
+def file_env_attrs(spec: EnvSpec, task_ids: list[int]) -> dict[str, str]:
+    """The ``data/`` attributes that describe a demo file's env, for the tasks it holds: robomimic's
+    ``env_args`` (:func:`xrobot.envs.lift.env_args`) and robosuite's ``env`` / ``env_info``, as
+    robosuite's ``collect_human_demonstrations.py`` writes them (``env_info``: ``env_name`` and
+    the other ``robosuite.make`` arguments)."""
+    import json
+
+    args = env_args(spec, task_ids)
+    # (the script steps at its own control_freq=20, xrobot's default: files collected at another
+    # frequency replay there only from their states, without --use-actions)
+    kwargs = {k: v for k, v in args["env_kwargs"].items() if k not in PLAYBACK_SCRIPT_KWARGS}
+    return {S.ENV_ARGS: json.dumps(args), S.ROBOSUITE_ENV: args["env_name"],
+            S.ROBOSUITE_ENV_INFO: json.dumps({"env_name": args["env_name"], **kwargs})}
+
+
 def run_episode(spec: EnvSpec, task_id: int, attempt: int, seed: int, render: bool = False,
                 env=None) -> Episode:
     """Run the scripted expert once; the episode is a success only if the cube was lifted and held
@@ -112,7 +138,15 @@ def run_episode(spec: EnvSpec, task_id: int, attempt: int, seed: int, render: bo
     expert = LiftExpert(env)
     expert.reset()
     keys = [k for k, v in obs.items() if np.ndim(v) == 1 and not k.endswith("-state")]
-    obs_log = {k: [np.array(obs[k])] for k in keys}  # the observation before each action, and the last one after
+    obs_log = {k: [] for k in keys + list(ROBOMIMIC_OBS)}  # before each action, and the last one after
+
+    def observe(obs: dict) -> None:
+        for k in keys:
+            obs_log[k].append(np.array(obs[k]))
+        for k, source in ROBOMIMIC_OBS.items():
+            obs_log[k].append(np.array(obs[source]))
+
+    observe(obs)
     actions, states, rewards, frames = [], [], [], []
     for _ in range(env.horizon):
         states.append(env.get_state())
@@ -120,8 +154,7 @@ def run_episode(spec: EnvSpec, task_id: int, attempt: int, seed: int, render: bo
             frames.append(env.render_frame())
         action = expert.act()
         obs, reward, done, info = env.step(action)
-        for k in keys:
-            obs_log[k].append(np.array(obs[k]))
+        observe(obs)
         actions.append(action)
         rewards.append(reward)
         if expert.done or done or env.unstable:
@@ -182,7 +215,7 @@ def _header(spec: EnvSpec, cfg: CollectConfig) -> dict:
         S.FILE_ROBOT: cfg.robot,
         S.FILE_CONTROLLER: cfg.controller,
         S.FILE_SEED: cfg.seed,
-        S.ENV_ARGS: __import__("json").dumps(env_args(spec)),
+        **file_env_attrs(spec, sorted(cfg.tasks)),
         S.FILE_STATE_LAYOUT: StateLayout.from_obs(obs).to_json(),
         S.FILE_OBJECT_LAYOUT: StateLayout.from_obs(obs, object_state=True).to_json(),
         S.FILE_VERSION: __version__,
@@ -245,6 +278,10 @@ def _nothing_to_collect(cfg: CollectConfig, out: Path) -> CollectResult:
 def _collect_into(writer: DemoWriter, cfg: CollectConfig, spec: EnvSpec, out: Path) -> CollectResult:
     from xrobot.demos.progress import Progress
 
+    held_tasks = set(writer.count_by_task())
+    file_spec = EnvSpec(**{**asdict(spec), "render": False})
+    if held_tasks:  # the env metadata names the tasks the file holds (a killed run may not have said so)
+        writer.describe_env(file_env_attrs(file_spec, sorted(held_tasks)))
     kept = {k: writer.count_by_task().get(k, 0) for k in cfg.tasks}
     need = {k: max(0, cfg.episodes - kept[k]) for k in cfg.tasks}
     next_attempt = {k: writer.stats.get(k, TaskStats()).last_attempt + 1 for k in cfg.tasks}
@@ -294,6 +331,9 @@ def _collect_into(writer: DemoWriter, cfg: CollectConfig, spec: EnvSpec, out: Pa
                 bar.note(f"expert success {1 - failed / max(1, attempts):.0%}")
                 if ep.success and need[k] > 0:
                     name = writer.add(ep)
+                    if k not in held_tasks:
+                        held_tasks.add(k)
+                        writer.describe_env(file_env_attrs(file_spec, sorted(held_tasks)))
                     need[k] -= 1
                     result.kept[k] += 1
                     bar.update(1)

@@ -137,8 +137,15 @@ def register():
     from xrobot.envs.control_loop import Substeps
 
     class XLift(Lift):  # noqa: F811 (binds the module global; robosuite registers it by name)
-        def __init__(self, task_id: int = 4, model_fixes: bool = True, **kwargs):
+        def __init__(self, task_id: int = 4, model_fixes: bool = True, task_ids: list[int] | None = None,
+                     **kwargs):
+            """``task_ids``: the tasks of a demo file (its ``env_args``); each reset then places
+            the cube at one of them, drawn at random, until :meth:`set_task` picks one (an env that
+            robomimic rebuilds from a file's ``env_args`` rolls out on that file's tasks only)."""
             self.task_id = check_task(task_id)
+            self.task_ids = None if task_ids is None else [check_task(k) for k in task_ids]
+            self._task_rng = np.random.default_rng(kwargs.get("seed"))
+            self._task_chosen = False
             self.model_fixes = model_fixes
             self._pose_rng = np.random.default_rng()
             self._ik = None
@@ -205,7 +212,12 @@ def register():
 
         # ---- tasks and reset ---------------------------------------------------------------
         def set_task(self, task_id: int) -> None:
-            """Move the cube to another task's position from the next reset on."""
+            """Move the cube to another task's position from the next reset on (and stop drawing
+            among ``task_ids``)."""
+            self._task_chosen = True
+            self._place_cube(task_id)
+
+        def _place_cube(self, task_id: int) -> None:
             self.task_id = check_task(task_id)
             x, y = block_xy(self.task_id)
             self.placement_initializer.x_range = [x, x]
@@ -215,6 +227,8 @@ def register():
             """Reset; ``seed`` fixes the initial arm pose (same seed, same gripper start on any robot)."""
             if seed is not None:
                 self._pose_rng = np.random.default_rng(seed)
+            if self.task_ids and not self._task_chosen:
+                self._place_cube(int(self._task_rng.choice(self.task_ids)))
             obs = super().reset()
             # robosuite builds new controllers at every reset (and a new sim in reset_from_xml_string)
             self._control = Substeps.for_env(self) if self.compiled_control else None
@@ -239,10 +253,18 @@ def register():
 
         # ---- stepping ----------------------------------------------------------------------
         def step(self, action):
-            if self._control is None or self.viewer is not None:
+            if self._control is None:
                 _, reward, done, info = super().step(action)
             else:
+                # the compiled loop with a viewer too (robosuite's playback script opens one): the
+                # stored states were stepped by it, and robosuite's loop differs in the last bits
                 reward, done, info = self._step_compiled(action)
+                # the viewer updated as robosuite's step does it, once per control step
+                if self.viewer is not None and self.renderer != "mujoco":
+                    self.viewer.update()
+                elif self.has_renderer and self.renderer == "mjviewer" and self.viewer is None:
+                    self.initialize_renderer()
+                    self.viewer.update()
             # After mj_step, positions (site_xpos, ...) are those computed *before* the last
             # integration, so robosuite's observations lag the state by one substep (1.6e-4 m on
             # the gripper). One mj_forward makes observations a function of the state, so that
@@ -343,13 +365,22 @@ def make_env(spec: EnvSpec | None = None, **overrides):
     return env
 
 
-def env_args(spec: EnvSpec) -> dict:
+def env_args(spec: EnvSpec, task_ids: list[int] | None = None) -> dict:
     """robomimic-style ``env_args``: rebuilds the env with ``robosuite.make(env_name, **env_kwargs)``
-    after ``import xrobot.envs``; the ``xrobot`` entry rebuilds it with :func:`make_env`."""
+    after ``import xrobot.envs``; the ``xrobot`` entry rebuilds it with :func:`make_env`.
+
+    ``task_ids``: the tasks a demo file holds. They go into ``env_kwargs`` (each reset of the
+    rebuilt env draws one of them, as robomimic's rollouts reset it), and ``task_id`` becomes the
+    first of them, so that no field names a task the file does not hold."""
+    kwargs = _robosuite_kwargs(spec)
+    if task_ids:
+        tasks = sorted({check_task(int(k)) for k in task_ids})
+        spec = EnvSpec(**{**asdict(spec), "task_id": tasks[0]})
+        kwargs.update(task_id=tasks[0], task_ids=tasks)
     return {
         "env_name": "XLift",
         "type": 1,  # robomimic EnvType.ROBOSUITE_TYPE
-        "env_kwargs": _robosuite_kwargs(spec),
+        "env_kwargs": kwargs,
         "env_version": _robosuite_version(),
         "model_version": MODEL_VERSION if spec.model_fixes else 0,
         "xrobot": asdict(spec),
