@@ -109,3 +109,36 @@ def test_report_has_one_chart_per_quantity(tmp_path):
     assert [s.get("aria-label") for s in svgs] == [t for t, _ in charts]
     assert [s.find("s:text[@class='y-label']", NS).text for s in svgs] == ["BC loss", "discriminator accuracy", "BC loss"]
     assert "<script" not in page and "display:flex" in page  # plain SVG, no plotting library
+
+
+def test_a_long_title_wraps_and_the_y_label_is_the_quantity():
+    """The encoder-gradient chart's title is longer than the chart: it wraps onto lines that fit
+    the width (at ~7.2 px per 13 px character), the plot box moves down below them, and the y label
+    is the quantity alone, short enough for the plot's height (it used to be clipped both sides)."""
+    title = "alignment: encoder gradient norm, from BC and from lambda * L_align (one batch per epoch)"
+    root = _parse(svg_line_chart({"encoder_grad_bc": [2.0, 1.0], "encoder_grad_align": [0.5, 0.4]}, title))
+    width = float(root.get("width"))
+    lines = [t.text for t in root.findall("s:text[@class='title']", NS)]
+    assert len(lines) >= 2 and " ".join(lines) == title
+    assert all(7.2 * len(line) <= width - 16 for line in lines)
+    ys = [float(t.get("y")) for t in root.findall("s:text[@class='title']", NS)]
+    assert _box(root)[1] > max(ys) + 4  # the plot starts below the title's last line
+    y_label = root.find("s:text[@class='y-label']", NS).text
+    assert y_label == "encoder gradient norm" and 6.4 * len(y_label) <= _box(root)[3] - _box(root)[1]
+
+
+def test_every_training_chart_says_what_healthy_looks_like(tmp_path):
+    """report.html prints one line under each chart on what the curve looks like when training is
+    healthy (at lambda 0 a discriminator at 1.0 is expected, and the line says so)."""
+    from xrobot.pipeline.summary import training_charts
+
+    history = {k: [1.0, 0.5] for k in ("bc_loss", "adv_loss", "disc_loss", "disc_accuracy", "encoder_grad_bc",
+                                       "encoder_grad_align", "latent_norm")}
+    metrics = {"phases": {"align": {"history": history}, "adapt": {"history": {"bc_loss": [0.4, 0.2]}}}}
+    charts = training_charts(metrics)
+    assert len(charts) == 7 and all(len(c) == 3 and c[2].startswith("Healthy") for c in charts)
+    page = write_report(tmp_path, {"evaluation": {"episodes": []}}, {}, [("x", 1)], charts).read_text()
+    notes = page.count('<figcaption class="healthy">')
+    assert notes == 7
+    accuracy = next(c for c in charts if c[0].endswith("discriminator accuracy"))
+    assert "lambda 0" in accuracy[2] and "1.0" in accuracy[2]

@@ -40,7 +40,63 @@ def test_the_local_table_runs_every_cell_and_writes_its_outputs(local_table):
     rows = (root / "local" / "cells.csv").read_text().splitlines()
     assert rows[0].startswith("row,variant,seed,target,success_rate") and len(rows) == 3
     page = (root / "local" / "table.html").read_text()
-    assert page.count("<svg") == 1 and page.count("<rect") == 2 and "stroke-dasharray" in page
+    assert page.count("<svg") == 1 and page.count('<rect class="bar') == 2 and 'class="paper"' in page
+    assert "<pre>" not in page and '<table class="results sortable">' in page
+    assert "paper 0.76" in page and "under the <b>quick</b> protocol: a smoke test" in page
+
+
+def _page_of(table, rates: dict, tmp_path):
+    """table.html of ``table`` planned (not run), its cells given success rates by (row, variant)."""
+    from xrobot.table.report import _html
+
+    run = plan_table(table, "quick", out=tmp_path / "t", device="cpu", data_dir=str(tmp_path / "data"))
+    for c in run.cells:
+        rate = rates.get((c.row_label, c.variant.label))
+        if rate is not None:
+            c.metrics = {"success_rate": rate, "source_success_rate": 0.9,
+                         "evaluation": {"outcomes": {"success": int(10 * rate), "stalled": 10 - int(10 * rate)}}}
+    return run, _html(run, "xrobot table test-two-cells")
+
+
+def test_the_page_prints_every_bar_and_shows_a_zero(tmp_path):
+    """Each bar's value is printed on the chart; a zero bar is a visible mark on the axis with its
+    "0.00"; the paper's number is written out and its dash named in the legend; the results are an
+    HTML table with one row per variant, its numbers sortable by their value."""
+    import re
+    import xml.etree.ElementTree as ET
+
+    run, page = _page_of(TWO_CELLS, {("O umaze", "ours"): 0.5, ("O umaze", "gama"): 0.0}, tmp_path)
+    svg = ET.fromstring(page[page.index("<svg"):page.index("</svg>") + 6])
+    ns = "{http://www.w3.org/2000/svg}"
+    values = [t.text for t in svg.iter(f"{ns}text") if (t.get("class") or "").startswith("value")]
+    assert values == ["0.50", "0.00"]
+    bars = [r for r in svg.iter(f"{ns}rect") if (r.get("class") or "").startswith("bar")]
+    assert [r.get("class") for r in bars] == ["bar", "bar zero"]
+    assert float(bars[1].get("height")) >= 2  # the zero is seen, not a hairline
+    paper = [t.text for t in svg.iter(f"{ns}text") if t.get("class") == "paper-value"]
+    assert paper == ["paper 0.76"]
+    legend = " ".join(t.text for t in svg.find(f"{ns}g[@class='legend']").iter(f"{ns}text"))
+    assert "the paper's reported mean" in legend and "1 cells" in legend
+    assert float(svg.get("width")) <= 1100 and "max-width:100%" in svg.get("style")
+    body = page[page.index('<table class="results sortable">'):]
+    body = body[:body.index("</table>")]
+    rows = re.findall(r"<tr>(.*?)</tr>", body)
+    assert len(rows) == 3 and "<button" in rows[0]  # the header and one row per variant
+    assert 'data-sort="0.5"' in rows[1] and 'data-sort="0"' in rows[2]
+    assert "<script>" in page and "aria-sort" in page
+
+
+def test_a_wide_table_fits_the_page(tmp_path):
+    """Seven variants in a row still make one chart no wider than the page's column."""
+    import xml.etree.ElementTree as ET
+
+    wide = register_table(Table("test-seven", "maze", "seven variants",
+                                tuple(Variant(f"variant number {i}", {"method": "ours"}) for i in range(7)),
+                                ({"setting": "O", "maze": "umaze"},)))
+    _, page = _page_of(wide, {("O umaze", f"variant number {i}"): i / 6 for i in range(7)}, tmp_path)
+    svg = ET.fromstring(page[page.index("<svg"):page.index("</svg>") + 6])
+    assert float(svg.get("width")) <= 1100
+    assert page.count('class="value"') == 7
 
 
 def test_rerunning_the_table_runs_nothing_and_reports_the_same(local_table):

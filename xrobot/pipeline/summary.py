@@ -62,9 +62,35 @@ _ALIGN_CURVES = (("bc_loss", "BC loss"), ("adv_loss", "adversarial loss"), ("gen
                  ("disc_loss", "discriminator loss"), ("disc_accuracy", "discriminator accuracy"),
                  ("anchor_loss", "gripper-position anchor loss"), ("action_anchor_loss", "action anchor loss"))
 
+#: One line per chart, printed under it: what the curve looks like when training is healthy (D is
+#: the number of domains; lambda 0 trains no alignment term, so its discriminator wins, as it should).
+HEALTHY = {
+    "bc_loss": "Healthy: falls fast, then levels off, and each domain's share (bc_loss_domain<d>) with it; "
+               "a share that stays high is a robot the policy does not imitate.",
+    "adv_loss": "Healthy with lambda > 0: stays low (the default confusion loss is 0 when the discriminator "
+                "cannot tell the domains apart). At lambda 0 it is only measured, and a rise is expected.",
+    "gen_loss": "Healthy: hovers around a steady level; a steady rise means the discriminator is winning "
+                "and the mapping learns little from it.",
+    "disc_loss": "Healthy with lambda > 0: near chance, ln D (0.69 for two domains). Falling towards 0 means "
+                 "the latents give the domain away: expected at lambda 0.",
+    "disc_accuracy": "Healthy with lambda > 0: near 1/D (0.5 for two domains). At lambda 0, and in the lambda 0 "
+                     "twin, it goes to 1.0, as expected: nothing hides the domain.",
+    "anchor_loss": "Healthy: falls towards 0 and stays there: the shared coordinates hold each robot's "
+                   "gripper position.",
+    "action_anchor_loss": "Healthy: falls towards 0: the policy's shared command matches each domain's action "
+                          "anchors.",
+    "encoder_grad": "Healthy with lambda > 0: both above 0, the alignment's within about ten times BC's; far "
+                    "below it, lambda * L_align barely moves the encoder. At lambda 0 only BC pulls.",
+    "latent_norm": "Healthy: settles at a steady level; steady growth, or a collapse towards 0, means the "
+                   "encoder is dodging the alignment term by rescaling its latents.",
+    "adapt_bc_loss": "Healthy: falls and levels off; a plateau well above the alignment's BC loss means the "
+                     "new robot's encoder and decoder do not fit its demonstrations.",
+}
 
-def training_charts(metrics: dict) -> list[tuple[str, dict]]:
-    """One chart per training curve of the run's alignment and adaptation."""
+
+def training_charts(metrics: dict) -> list[tuple[str, dict, str]]:
+    """One chart per training curve of the run's alignment and adaptation: (title, series, what
+    the curve looks like when training is healthy)."""
     ph = metrics.get("phases", {})
     align, adapt, twin = (ph.get(k, {}).get("history", {}) for k in ("align", "adapt", "align_no_adv"))
     out = []
@@ -76,14 +102,15 @@ def training_charts(metrics: dict) -> list[tuple[str, dict]]:
             curves.update({k: v for k, v in align.items() if k.startswith("bc_loss_domain")})
         if key == "disc_accuracy" and twin.get("disc_accuracy"):
             curves["disc_accuracy (lam=0 twin)"] = twin["disc_accuracy"]
-        out.append((f"alignment: {title}", curves))
+        out.append((f"alignment: {title}", curves, HEALTHY[key]))
     if "encoder_grad_bc" in align:  # what pulls on the encoder (xrobot.align.train.encoder_gradients)
-        out.append(("alignment: the encoder's gradient norm from BC and from lambda * L_align (one batch per epoch)",
-                    {k: align[k] for k in ("encoder_grad_bc", "encoder_grad_align")}))
-        out.append(("alignment: mean latent-state norm", {"latent_norm": align["latent_norm"]}))
+        out.append(("alignment: encoder gradient norm, from BC and from lambda * L_align (one batch per epoch)",
+                    {k: align[k] for k in ("encoder_grad_bc", "encoder_grad_align")}, HEALTHY["encoder_grad"]))
+        out.append(("alignment: mean latent-state norm", {"latent_norm": align["latent_norm"]}, HEALTHY["latent_norm"]))
     for key, title in (("bc_loss", "BC loss"), ("action_anchor_loss", "action anchor loss")):
         if key in adapt:
-            out.append((f"adaptation: {title}", {key: adapt[key]}))
+            out.append((f"adaptation: {title}", {key: adapt[key]},
+                        HEALTHY["adapt_bc_loss" if key == "bc_loss" else key]))
     return out
 
 

@@ -72,6 +72,31 @@ def _legend_layout(names: Sequence[str], x0: float, width: float) -> list[tuple[
     return out
 
 
+#: Title font size (px) and an estimate of its characters' width (sans-serif, ~0.55 em).
+_TITLE_FONT = 13
+_TITLE_CHAR_WIDTH = 7.2
+
+
+def _lines(text: str, chars: int) -> list[str]:
+    """``text`` broken at spaces into lines of at most ``chars`` characters (a longer word alone)."""
+    out = [""]
+    for word in text.split():
+        if out[-1] and len(out[-1]) + 1 + len(word) > chars:
+            out.append("")
+        out[-1] = f"{out[-1]} {word}".strip()
+    return out
+
+
+def _quantity(title: str) -> str:
+    """The y axis label a chart title implies: the part after its last ": ", up to a comment in
+    parentheses or after a comma ("alignment: encoder gradient norm (one batch)" -> "encoder
+    gradient norm")."""
+    label = title.rsplit(": ", 1)[-1]
+    for stop in (" (", ", "):
+        label = label.split(stop, 1)[0]
+    return label
+
+
 def svg_line_chart(series: Mapping[str, Sequence[float]], title: str, width: int = 460,
                    x_label: str = "epoch", y_label: str | None = None) -> str:
     """An SVG line chart of one quantity: one or more series against their epoch (1, 2, ...).
@@ -79,12 +104,18 @@ def svg_line_chart(series: Mapping[str, Sequence[float]], title: str, width: int
     The plot box (``rect.plot-area``) carries tick marks and labels on both axes (``g.x-ticks``,
     ``g.y-ticks``) with light grid lines, the axis labels (``text.x-label``, ``text.y-label``:
     ``y_label``, by default the part of ``title`` after its last ``": "``), and the legend
-    (``g.legend``) sits below the x axis label, outside the plot box. Non-finite values are left
-    out (the line breaks there); a series with few points also gets a marker per point."""
+    (``g.legend``) sits below the x axis label, outside the plot box. A title too long for the
+    width wraps onto more lines (the plot moves down); a y label too long for the plot's height is
+    cut with "…" (its whole text is the title). Non-finite values are left out (the line breaks
+    there); a series with few points also gets a marker per point."""
     series = {str(k): [float(v) for v in vals] for k, vals in series.items() if len(vals)}
     if not series:
         return f"<p>{html.escape(title)}: no data</p>"
-    y_label = title.rsplit(": ", 1)[-1] if y_label is None else y_label
+    y_label = _quantity(title) if y_label is None else y_label
+    fit = int(_PLOT_HEIGHT / _CHAR_WIDTH)
+    if len(y_label) > fit:
+        y_label = y_label[: fit - 1].rstrip() + "…"
+    title_lines = _lines(title, int((width - 16) / _TITLE_CHAR_WIDTH))
     finite = [v for vals in series.values() for v in vals if math.isfinite(v)]
     lo, hi = (min(finite), max(finite)) if finite else (0.0, 1.0)
     if hi - lo < 1e-12 * max(1.0, abs(lo)):
@@ -95,6 +126,7 @@ def svg_line_chart(series: Mapping[str, Sequence[float]], title: str, width: int
     lo, hi = ticks[0], ticks[-1]
     n = max(len(v) for v in series.values())
     ml, mr, mt, mb = (_MARGIN[k] for k in ("left", "right", "top", "bottom"))
+    mt += (_TITLE_FONT + 3) * (len(title_lines) - 1)
     pw, ph = width - ml - mr, _PLOT_HEIGHT
     legend = _legend_layout(list(series), ml, pw)
     rows = 1 + max(r for _, r in legend)
@@ -106,7 +138,8 @@ def svg_line_chart(series: Mapping[str, Sequence[float]], title: str, width: int
              f'viewBox="0 0 {width} {height}" role="img" aria-label="{esc(title)}" font-family="sans-serif" '
              f'style="background:#fff;border:1px solid #ddd">',
              f'<title>{esc(title)}</title>',
-             f'<text class="title" x="{width / 2:.1f}" y="18" text-anchor="middle" font-size="13">{esc(title)}</text>',
+             *(f'<text class="title" x="{width / 2:.1f}" y="{18 + (_TITLE_FONT + 3) * i}" text-anchor="middle" '
+               f'font-size="{_TITLE_FONT}">{esc(line)}</text>' for i, line in enumerate(title_lines)),
              f'<rect class="plot-area" x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="#888"/>']
     parts.append('<g class="y-ticks" font-size="10" text-anchor="end">')
     for v in ticks:
@@ -159,11 +192,21 @@ def _table(rows: Sequence[tuple[str, object]]) -> str:
     return f"<table>{body}</table>"
 
 
+def _chart_figure(chart: tuple) -> str:
+    """One chart of the report: ``(title, series)`` or ``(title, series, note)``, the note a line
+    under it on what the curve looks like when training is healthy."""
+    title, series, *rest = chart
+    note = f'<figcaption class="healthy">{html.escape(rest[0])}</figcaption>' if rest and rest[0] else ""
+    return f'<figure class="chart-box">{svg_line_chart(series, title)}{note}</figure>'
+
+
 def write_report(run_dir: str | os.PathLike, metrics: dict, config: dict,
-                 summary_rows: Sequence[tuple[str, object]], charts: Sequence[tuple[str, dict]],
+                 summary_rows: Sequence[tuple[str, object]], charts: Sequence[tuple],
                  figures: Sequence[tuple[str, str]] = ()) -> Path:
     """Write ``run_dir/report.html``; video paths in ``metrics['evaluation']`` are made relative.
-    ``figures`` are extra ``(title, html)`` sections (e.g. an inline SVG) placed after the charts."""
+    ``charts``: ``(title, series)`` or ``(title, series, note)``, the note printed under the chart
+    (what it looks like when training is healthy). ``figures`` are extra ``(title, html)`` sections
+    (e.g. an inline SVG) placed after the charts."""
     run_dir = Path(run_dir)
     evaluation = metrics.get("evaluation") or {}
     videos = []
@@ -174,12 +217,14 @@ def write_report(run_dir: str | os.PathLike, metrics: dict, config: dict,
                                             ("success" if ep["success"] else "failure"))
             videos.append(f'<figure><video src="{html.escape(rel)}" controls muted loop preload="metadata" '
                           f'width="192"></video><figcaption>episode {ep["index"]}: {verdict}</figcaption></figure>')
-    chart_html = "".join(svg_line_chart(series, title) for title, series in charts)
+    chart_html = "".join(_chart_figure(chart) for chart in charts)
     doc = f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>xrobot run {html.escape(run_dir.name)}</title>
 <style>body{{font-family:sans-serif;margin:24px;max-width:1100px}} table{{border-collapse:collapse}}
 th,td{{border:1px solid #ccc;padding:4px 8px;text-align:left}} th{{background:#f4f4f4}}
 figure{{display:inline-block;margin:4px}} figcaption{{font-size:12px;text-align:center}}
+figure.chart-box{{margin:0;width:462px}} figcaption.healthy{{text-align:left;color:#444;padding:4px 2px}}
+video{{max-width:100%;height:auto}}
 .charts{{display:flex;flex-wrap:wrap;gap:10px;align-items:flex-start}}</style></head><body>
 <h1>xrobot run: {html.escape(run_dir.name)}</h1>
 <h2>Summary</h2>{_table(summary_rows)}
