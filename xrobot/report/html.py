@@ -112,7 +112,7 @@ def svg_line_chart(series: Mapping[str, Sequence[float]], title: str, width: int
     if not series:
         return f"<p>{html.escape(title)}: no data</p>"
     y_label = _quantity(title) if y_label is None else y_label
-    fit = int(_PLOT_HEIGHT / _CHAR_WIDTH)
+    fit = int(_PLOT_HEIGHT / 6.0)  # a rotated 11 px label averages ~6 px a character
     if len(y_label) > fit:
         y_label = y_label[: fit - 1].rstrip() + "…"
     title_lines = _lines(title, int((width - 16) / _TITLE_CHAR_WIDTH))
