@@ -44,6 +44,55 @@ def test_stored_states_replay_to_stored_observations(small_collection):
                     np.testing.assert_allclose(obs[key], g[S.OBS][key][t], atol=1e-8, err_msg=f"{name} {key} t={t}")
 
 
+def test_object_is_robosuites_object_state(small_collection):
+    """robomimic's ``object`` key (its default low-dim configs ask for it) is the env's own
+    ``object-state``: cube_pos, cube_quat, gripper_to_cube_pos, before and after every action."""
+    with DemoFile(small_collection.path) as f:
+        env = make_env_from_args(f.env_args)
+        for name, g in f.iter_demos():
+            for group in (S.OBS, S.NEXT_OBS):
+                o = g[group]
+                parts = np.concatenate([o["cube_pos"][()], o["cube_quat"][()], o["gripper_to_cube_pos"][()]], axis=1)
+                np.testing.assert_array_equal(o["object"][()], parts, err_msg=f"{name} {group}")
+            env.set_task(int(g.attrs[S.DEMO_TASK]))
+            env.reset()
+            t = len(g[S.STATES]) // 2
+            obs = env.set_state(g[S.STATES][t])
+            np.testing.assert_allclose(obs["object-state"], g[S.OBS]["object"][t], atol=1e-8)
+        env.close()
+
+
+def test_env_args_name_every_task_of_the_file_and_nothing_else(small_collection):
+    """A file of tasks 0 and 4: its env_args name both, and an env rebuilt from them as robomimic
+    rebuilds it (``robosuite.make(env_name, **env_kwargs)``) resets the cube at those two blocks
+    only, each of them over 16 resets."""
+    import robosuite
+
+    import xrobot.arm.envs.lift  # noqa: F401  registers XLift
+    from xrobot.arm.envs.tasks import block_xy
+
+    with DemoFile(small_collection.path) as f:
+        args = f.env_args
+        info = json.loads(f.attrs[S.ROBOSUITE_ENV_INFO])
+    kwargs = args["env_kwargs"]
+    assert kwargs["task_ids"] == [0, 4] and kwargs["task_id"] in (0, 4) and args["xrobot"]["task_id"] in (0, 4)
+    assert info["task_ids"] == [0, 4]
+    env = robosuite.make(args["env_name"], **kwargs)
+    seen = []
+    for _ in range(16):
+        env.reset()
+        xy = env.cube_pos()[:2] - env.table_offset[:2]
+        near = [k for k in range(9) if np.allclose(xy, block_xy(k), atol=0.01)]
+        assert near in ([0], [4]), (xy, near)
+        seen.append(near[0])
+    assert set(seen) == {0, 4}
+    env.set_task(8)  # told a task, it stays there
+    for _ in range(3):
+        env.reset()
+        np.testing.assert_allclose(env.cube_pos()[:2] - env.table_offset[:2], block_xy(8), atol=0.01)
+    env.close()
+
+
 def test_env_args_rebuild_with_robosuite_make(small_collection):
     import robosuite
 
@@ -66,6 +115,72 @@ def test_video_is_h264(small_collection):
         assert sum(1 for _ in c.decode(video=0)) > 30
 
 
+def _decoded(path) -> np.ndarray:
+    import av
+
+    with av.open(str(path)) as c:
+        return np.stack([fr.to_ndarray(format="rgb24") for fr in c.decode(video=0)])
+
+
+def rendered_first_frame(path, demo: str, size: int) -> np.ndarray:
+    """The camera image of ``demo``'s first stored state, rendered afresh from the file."""
+    with DemoFile(path) as f:
+        env = make_env_from_args(f.env_args, render=True, image_size=size)
+        env.set_task(int(f[demo].attrs[S.DEMO_TASK]))
+        env.reset()
+        env.set_state(f[demo][S.STATES][0])
+        frame = env.render_frame()
+    env.close()
+    return frame
+
+
+def test_demo_video_frames_are_the_raw_render(small_collection):
+    """A demo video is the camera image and nothing else: frame 0 is the render of the demo's first
+    state up to H.264's loss, no caption drawn on it (a caption darkened the top rows to 0.35 and
+    wrote the task id there, which a vision policy trained on the export could read)."""
+    video = small_collection.videos[0]
+    frames = _decoded(video)
+    raw = rendered_first_frame(small_collection.path, video.stem, 128).astype(float)
+    assert frames.shape[1:] == raw.shape == (128, 128, 3)
+    with DemoFile(small_collection.path) as f:
+        assert len(frames) == f[video.stem].attrs[S.NUM_SAMPLES] + 1  # one before every action, one after
+    diff = np.abs(frames[0].astype(float) - raw)
+    band = 128 // 12
+    # crf 23 leaves a mean error of 2-4 levels on these 128 px frames; the old caption's band moved its
+    # rows by ~95 levels (the whole frame's mean by ~10)
+    for rows in (slice(None), slice(0, band), slice(128 - band, None)):
+        assert diff[rows].mean() < 6.0, (rows, diff[rows].mean())
+
+
+def test_lerobot_export_images_are_the_raw_render(small_collection, tmp_path):
+    """The exported ``observation.images.*`` frame 0 is the same raw render (no text in the pixels)."""
+    pytest.importorskip("pyarrow")
+    from xrobot.export import export_lerobot
+
+    video = small_collection.videos[0]
+    res = export_lerobot(small_collection.path, tmp_path / "ds", videos="only")
+    assert res.episodes == 1 and res.video_keys == ["observation.images.frontview"]
+    frames = _decoded(tmp_path / "ds" / "videos" / res.video_keys[0] / "chunk-000" / "file-000.mp4")
+    raw = rendered_first_frame(small_collection.path, video.stem, 128).astype(float)
+    diff = np.abs(frames[0].astype(float) - raw)
+    band = 128 // 12
+    for rows in (slice(None), slice(0, band), slice(128 - band, None)):
+        assert diff[rows].mean() < 6.0, (rows, diff[rows].mean())
+
+
+def test_a_caption_is_a_strip_below_the_untouched_image():
+    """Report videos' captions: the camera image comes through pixel for pixel, the text lies in an
+    added strip of even height (H.264 in yuv420p) below it."""
+    from xrobot.video import caption
+
+    frame = np.random.default_rng(0).integers(0, 256, (64, 96, 3), dtype=np.uint8)
+    out = caption(frame, "UR5e task 4 ep 0 SUCCESS", (80, 255, 80))
+    assert out.shape[0] > 64 and out.shape[0] % 2 == 0 and out.shape[1:] == frame.shape[1:]
+    np.testing.assert_array_equal(out[:64], frame)
+    strip = out[64:]
+    assert (strip[..., 1] > 200).any()  # the green text is drawn, in the strip only
+
+
 def test_resume_collects_only_what_is_missing(small_collection, tmp_path):
     import shutil
 
@@ -74,11 +189,18 @@ def test_resume_collects_only_what_is_missing(small_collection, tmp_path):
     again = collect(CollectConfig(robot="UR5e", tasks=[0, 4], episodes=2, seed=3, out=str(path),
                                   progress=False))
     assert again.steps == 0 and again.kept == {0: 2, 4: 2}
+    import h5py
+
+    with h5py.File(path, "a") as f:  # as a run killed before it described its new task leaves it
+        args = json.loads(f[S.DATA].attrs[S.ENV_ARGS])
+        args["env_kwargs"]["task_ids"] = [4]
+        f[S.DATA].attrs[S.ENV_ARGS] = json.dumps(args)
     more = collect(CollectConfig(robot="UR5e", tasks=[4], episodes=3, seed=3, out=str(path),
                                  progress=False))
     assert more.kept == {4: 3}
     with DemoFile(path) as f:
         assert f.count_by_task() == {0: 2, 4: 3}
+        assert f.env_args["env_kwargs"]["task_ids"] == [0, 4]  # the resumed run names every task held
         attempts = sorted(int(g.attrs[S.DEMO_ATTEMPT]) for _, g in f.iter_demos([4]))
         assert len(set(attempts)) == 3  # the resumed run continued with fresh attempts
 
@@ -133,9 +255,10 @@ def test_killed_collection_resumes(tmp_path):
     cmd = [sys.executable, "-m", "xrobot.cli", "collect", "--robot", "UR5e", "--tasks", "0,4",
            "--episodes", "6", "--out", str(out), "--no-progress", "--seed", "7"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
+    deadline = time.time() + 600  # a loaded machine collects a demo in tens of seconds
     while time.time() < deadline and (not out.exists() or out.stat().st_size < 200_000):
-        time.sleep(0.5)  # wait until a few demos have landed
+        time.sleep(0.5)  # wait until a few demos have landed (the file is committed every few seconds)
+    assert out.exists(), "no demo was committed in time"
     proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr

@@ -329,6 +329,15 @@ class DemoWriter:
             raise self._write_error(e) from None
         self._written()
 
+    def describe_env(self, attrs: dict[str, str]) -> None:
+        """Set the ``data/`` attributes that describe the file's environment to other tools
+        (``env_args`` for robomimic, ``env`` / ``env_info`` for robosuite's scripts); rewritten as
+        the file's set of tasks grows, so they name the tasks it holds."""
+        for key, value in attrs.items():
+            if self.data.attrs.get(key) != value:
+                self.data.attrs[key] = value
+        self.f.flush()
+
     def add(self, ep: Episode) -> str:
         """Write one successful episode (into the working copy; in the file from the next commit)
         and return its group name."""

@@ -101,13 +101,23 @@ def robosuite_kwargs(spec: EnvSpec) -> dict[str, Any]:
     )
 
 
-def env_args(spec: EnvSpec) -> dict:
+def env_args(spec: EnvSpec, task_ids: list[int] | None = None) -> dict:
     """robomimic-style ``env_args``: rebuilds the env with ``robosuite.make(env_name, **env_kwargs)``
-    after ``import xrobot.arm.envs.lift``; the ``xrobot`` entry rebuilds it with :func:`make_env`."""
+    after ``import xrobot.arm.envs.lift``; the ``xrobot`` entry rebuilds it with
+    :func:`~xrobot.arm.envs.lift.make_env`.
+
+    ``task_ids``: the tasks a demo file holds. They go into ``env_kwargs`` (each reset of the
+    rebuilt env draws one of them, as robomimic's rollouts reset it), and ``task_id`` becomes the
+    first of them, so that no field names a task the file does not hold."""
+    kwargs = robosuite_kwargs(spec)
+    if task_ids:
+        tasks = sorted({check_task(int(k)) for k in task_ids})
+        spec = EnvSpec(**{**asdict(spec), "task_id": tasks[0]})
+        kwargs.update(task_id=tasks[0], task_ids=tasks)
     return {
         "env_name": "XLift",
         "type": 1,  # robomimic EnvType.ROBOSUITE_TYPE
-        "env_kwargs": robosuite_kwargs(spec),
+        "env_kwargs": kwargs,
         "env_version": _robosuite_version(),
         "model_version": MODEL_VERSION if spec.model_fixes else 0,
         "xrobot": asdict(spec),
