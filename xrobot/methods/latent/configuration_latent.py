@@ -229,7 +229,7 @@ class AlignConfig(LatentOptions, AnchorOptions):
         for f in dataclasses.fields(AnchorOptions):  # named by their flags: the run configs share them
             weight = getattr(self, f.name)
             if not (isinstance(weight, (int, float)) and weight >= 0):
-                raise XRobotError(f"{option_flag(f)} must be >= 0, got {weight!r}")
+                raise XRobotError(f"{option_flag(f)} must be >= 0, got {weight!r} (AlignConfig.{f.name})")
         if not self.lr > 0:
             raise XRobotError(f"lr must be > 0, got {self.lr!r}")
         if not self.use_bc and self.lam == 0:
