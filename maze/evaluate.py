@@ -29,7 +29,7 @@ from maze.settings import TARGET
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.report import RunDir
 
-__all__ = ["eval_seed", "evaluate_policy_on", "evaluate_maze_run", "episode_outcome", "OUTCOMES", "proxy_check",
+__all__ = ["eval_seed", "policy_act", "evaluate_policy_on", "evaluate_maze_run", "episode_outcome", "OUTCOMES", "proxy_check",
            "spread_goals"]
 
 OUTCOMES = ("success", "near", "partway", "no_progress", "fell")
@@ -54,6 +54,15 @@ def eval_seed(seed: int, domain: str, goal: int, index: int) -> int:
                                       spawn_key=(1,)).generate_state(1)[0])
 
 
+def policy_act(policy, domain: int, task: int):
+    """``policy``'s ``act(obs) -> actions`` on ``domain`` and ``task`` for :func:`evaluate_policy_on`;
+    a policy with a history (``policy.episodic``: Cond) gives its episodic ``act(obs, slots)`` with
+    ``reset(slot)``, which the rollout calls at each episode's start."""
+    if hasattr(policy, "episodic"):
+        return policy.episodic(domain, task)
+    return lambda o: policy.act(o, domain=domain, task=task)
+
+
 def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, seed: int = 0,
                        video: int | None = 0, video_dir: str | Path | None = None, label: str = "",
                        progress: bool = False, image_size: int = 192, frame_skip: int = 2,
@@ -66,6 +75,9 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
     spends ~3 ms per step in the network's Python overhead alone; an env costs ~0.1 s to build, so
     the pool is not one env per episode). Each episode's outcome depends only on its seed (reset
     calls ``mj_resetData``), not on which env or batch ran it.
+
+    An ``act`` with a ``reset(slot)`` method keeps a history: it is called as ``act(obs, slots)``
+    with each row's env slot, and ``reset(slot)`` when that slot starts an episode (:func:`policy_act`).
 
     Returns the robot case's evaluation dict (success_rate, episodes with index/seed/success/
     length/video, seconds); ``num_unstable`` is 0 (the maze has no physics failures)."""
@@ -92,11 +104,14 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
     running: dict[int, int] = {}  # env slot -> episode index
     obs = np.zeros((pool, envs[0].domain.agent_def.obs_dim))
     next_ep = 0
+    stateful = hasattr(act, "reset")
 
     def start(slot: int) -> None:
         nonlocal next_ep
         if next_ep < episodes:
             obs[slot], _ = envs[slot].reset(seed=seeds[next_ep], options={"goal": goal})
+            if stateful:
+                act.reset(slot)
             start_cells[next_ep] = list(envs[slot].start_cell)
             start_d[next_ep] = closest_d[next_ep] = now_d[next_ep] = dist[envs[slot].start_cell]
             running[slot] = next_ep
@@ -111,7 +126,8 @@ def evaluate_policy_on(act, maze: str, domain: str, goal: int, episodes: int, se
             ep = running[slot]
             if ep in frames and envs[slot].t % frame_skip == 0:
                 frames[ep].append(envs[slot].render_frame())
-        actions = np.asarray(act(obs[slots]), dtype=np.float64).reshape(len(slots), -1)
+        actions = np.asarray(act(obs[slots], slots) if stateful else act(obs[slots]),
+                             dtype=np.float64).reshape(len(slots), -1)
         for slot, a in zip(slots, actions):
             ep = running[slot]
             obs[slot], _, terminated, truncated, info = envs[slot].step(a)
@@ -220,7 +236,7 @@ def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goa
     vdir = (run.videos if not write else run.path / "evaluations" / name)
     label = f"{meta['setting']} {meta['method']} " if d == TARGET else f"{meta['setting']} source "
     with torch_threads(1):  # a batch of a few states per simulator step
-        result = evaluate_policy_on(lambda o: policy.act(o, domain=d, task=goal), meta["maze"], domain, goal,
+        result = evaluate_policy_on(policy_act(policy, d, goal), meta["maze"], domain, goal,
                                     episodes, seed, video, vdir, label=label, progress=progress)
     result["model"] = "aligned" if aligned else "checkpoint"
     if write:

@@ -39,7 +39,7 @@ import numpy as np
 from maze.collect import collect, default_demo_path, demos_per_goal, env_args, MazeCollectConfig, SCALES
 from maze.diagnostics import action_transfer, alignment_score, latent_picture
 from maze.envs import DEFAULT_TARGET_GOALS, cell_of, free_cells, num_tasks, parse_goal
-from maze.evaluate import evaluate_policy_on, proxy_check, spread_goals
+from maze.evaluate import evaluate_policy_on, policy_act, proxy_check, spread_goals
 from maze.experts import default_walker
 from maze.settings import SOURCE, TARGET, get_maze, get_setting
 from xrobot.errors import XRobotError, bad_choice
@@ -83,6 +83,9 @@ class MazeTransferConfig(TrainingOptions, RunOptions):
     and its alignment score (doubles the alignment time)."""
     embedding: str = "tsne"
     """How the latent picture embeds the latents in 2-D: tsne or pca."""
+    env_steps: int | None = option(None, metavar="N")
+    """Environment steps of the RL adaptation of the baselines that adapt by RL (cca, ifo, xirl;
+    default the method's: the paper's 200k for DDPG, 800k for XIRL's SAC)."""
     # the maze's own defaults of shared options
     method: str = "ours"
     preset: str | None = None
@@ -178,7 +181,7 @@ class MazeDomain(Domain):
     """Two domains of one of the paper's maze settings (:mod:`maze.settings`), goals as tasks."""
 
     config_key = "maze_transfer"
-    method_options = ("compare_no_adv", "proxy_check_episodes", "proxy_check_goals")
+    method_options = ("compare_no_adv", "proxy_check_episodes", "proxy_check_goals", "env_steps")
 
     def __init__(self, cfg: MazeTransferConfig):
         super().__init__(cfg)
@@ -219,6 +222,12 @@ class MazeDomain(Domain):
     def load_data(self, paths: dict[str, Path]) -> DomainArrays:
         return DomainArrays(*_load_domains(self.cfg, paths))
 
+    def target_env(self):
+        """The target domain's env on the run's target goal (the RL baselines adapt in it)."""
+        from maze.envs import MazeDomainEnv
+
+        return MazeDomainEnv(self.cfg.maze, self.setting.target, goal=self.cfg.target_goal)
+
     def after_alignment(self, training, model) -> None:
         """The proxy check: the aligned model on a few proxy goals in both domains."""
         from xrobot.align import LoadedPolicy
@@ -248,13 +257,13 @@ class MazeDomain(Domain):
 
     def evaluate(self, training, policy) -> None:
         c, s, m = self.cfg, self.setting, training.metrics
-        result = evaluate_policy_on(lambda o: policy.act(o, domain=TARGET, task=c.target_goal), c.maze,
+        result = evaluate_policy_on(policy_act(policy, TARGET, c.target_goal), c.maze,
                                     s.target, c.target_goal, c.episodes, c.seed, c.video,
                                     training.run.videos, label=f"{s.key} {c.method} ", progress=c.progress)
         m["evaluation"] = result
         m["success_rate"] = result["success_rate"]
-        if c.source_episodes:
-            src = evaluate_policy_on(lambda o: policy.act(o, domain=SOURCE, task=c.target_goal), c.maze,
+        if c.source_episodes and getattr(policy, "acts_on_source", True):  # RL baselines: target only
+            src = evaluate_policy_on(policy_act(policy, SOURCE, c.target_goal), c.maze,
                                      s.source, c.target_goal, c.source_episodes, c.seed, 0, None,
                                      progress=c.progress)
             m["source_evaluation"] = {k: v for k, v in src.items() if k != "episodes"}

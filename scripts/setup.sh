@@ -25,9 +25,10 @@ PY=${PYTHON:-python3}
 .venv/bin/python -m pip install -q --upgrade pip
 # torch==2.13.0 is pinned in pyproject.toml: here it resolves to the local CPU wheel, where an
 # unpinned torch would pull a multi-GB CUDA build.
-# the test extra, Ray for `xrobot table --backend ray` (its test runs a local Ray) and pyarrow for
-# `xrobot export --format lerobot` (its test writes a dataset)
-.venv/bin/python -m pip install -q -e ".[test,ray,export]"
+# the test extra, Ray for `xrobot table --backend ray` (its test runs a local Ray), pyarrow for
+# `xrobot export --format lerobot` (its test writes a dataset) and the RL baselines' libraries
+# (stable-baselines3, scikit-learn, dtaidistance: --method cca / ifo / xirl)
+.venv/bin/python -m pip install -q -e ".[test,ray,export,baselines]"
 # robomimic 0.3's own SequenceDataset reads our demo files in a test; its source alone is needed
 # (its dependencies pin versions robosuite 1.5.2 cannot share), so without its dependencies
 .venv/bin/python -m pip install -q --no-deps robomimic==0.3.0

@@ -101,3 +101,4 @@ def _load_builtin() -> None:
         import xrobot.methods.latent  # noqa: F401
         import xrobot.methods.gama  # noqa: F401
         import xrobot.methods.shared_features  # noqa: F401
+        from xrobot.methods import cca, cond, ifo, xirl  # noqa: F401  (the paper's other baselines)

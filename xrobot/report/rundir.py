@@ -31,7 +31,8 @@ class RunDir:
 
     #: Every file and folder a run writes into its directory (:meth:`clear` removes just these).
     RUN_FILES = ("config.json", "status.json", "checkpoint.pt", "aligned.pt", "align_state.pt", "metrics.json",
-                 "report.html", "latent.svg", "diagnosis.json", "action_transfer.json", "videos", "evaluations")
+                 "report.html", "latent.svg", "diagnosis.json", "action_transfer.json", "videos", "evaluations",
+                 "method_state")
 
     def is_empty(self) -> bool:
         return not self.path.exists() or (self.path.is_dir() and not any(self.path.iterdir()))
