@@ -23,7 +23,9 @@ class TrainingOptions:
     """``ours`` (the decoder sees the latent action), ``ours-s`` (the decoder also sees the state) or
     ``gama`` (the GAMA baseline: direct state and action maps between the domains) or, on the robot,
     ``shared-features`` (a calibration baseline: BC on the grip site's position and the gripper's
-    opening, run on the target robot with no alignment)."""
+    opening, run on the target robot with no alignment) or, on the maze, the paper's other
+    baselines: ``cca``, ``ifo`` (adapted by DDPG in the target domain), ``xirl`` (SAC; setting O)
+    and ``cond`` (a Transformer conditioned on the target task's source demo; zero-shot)."""
     lam: float = 0.5
     """Weight lambda of the alignment term (the adversarial one, or MMD^2 with ``--align-loss mmd``;
     paper: 0.5)."""

@@ -49,6 +49,12 @@ def training_rows(metrics: dict) -> list[tuple[str, object]]:
                      f"({tp['training_gflops']:.1f} GFLOP/s of {tp['matmul_gflops']:.1f} GFLOP/s float32 matmul)"))
     elif history.get("samples_per_s"):
         rows.append(("alignment throughput", f"{np.mean(history['samples_per_s']):.0f} samples/s"))
+    curve = ph.get("adapt", {}).get("learning_curve")
+    if curve:
+        last = curve[-1]
+        rows.append(("RL adaptation", f"{ph['adapt'].get('algorithm', 'rl').upper()}, {last['env_steps']} environment "
+                                      f"steps, {last['episodes']} episodes; last episodes' success "
+                                      f"{last['success_rate']:.2f}, return {last['episode_return']:.3g}"))
     for name, phase in ph.items():
         if isinstance(phase, dict) and "seconds" in phase:
             rows.append((f"{name} time", f"{phase['seconds']:.1f} s"))
@@ -60,7 +66,9 @@ def training_rows(metrics: dict) -> list[tuple[str, object]]:
 #: (history key, chart title) of the alignment curves, one chart each: their scales differ.
 _ALIGN_CURVES = (("bc_loss", "BC loss"), ("adv_loss", "adversarial loss"), ("gen_loss", "generator loss"),
                  ("disc_loss", "discriminator loss"), ("disc_accuracy", "discriminator accuracy"),
-                 ("anchor_loss", "gripper-position anchor loss"), ("action_anchor_loss", "action anchor loss"))
+                 ("anchor_loss", "gripper-position anchor loss"), ("action_anchor_loss", "action anchor loss"),
+                 ("feature_loss", "feature loss (IfO)"), ("translation_loss", "translation loss (IfO)"),
+                 ("tcc_loss", "TCC loss (XIRL)"))
 
 
 def training_charts(metrics: dict) -> list[tuple[str, dict]]:
@@ -84,6 +92,11 @@ def training_charts(metrics: dict) -> list[tuple[str, dict]]:
     for key, title in (("bc_loss", "BC loss"), ("action_anchor_loss", "action anchor loss")):
         if key in adapt:
             out.append((f"adaptation: {title}", {key: adapt[key]}))
+    if adapt.get("env_steps"):  # an RL adaptation's learning curve, one point per logged window
+        every = adapt["env_steps"][0]
+        for key, title in (("success_rate", "success rate"), ("episode_return", "episode return")):
+            out.append((f"adaptation (RL): {title} of the last episodes, every {every} environment steps",
+                        {key: adapt[key]}))
     return out
 
 

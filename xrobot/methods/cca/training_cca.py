@@ -62,6 +62,14 @@ def fit_cca(x: np.ndarray, y: np.ndarray, components: int, max_rows: int, max_it
     cca.fit(x, y)
     maps = [affine_of(lambda a: cca.transform(a), x.shape[1]),
             affine_of(lambda b: cca.transform(np.zeros((len(b), x.shape[1])), b)[1], y.shape[1])]
+    # sklearn's scores have unit-norm weights, not unit variance: standardise each canonical
+    # variate on the fitted rows (classical CCA's), so that f(s_x) and g(s_y) share one scale and
+    # the tracking reward's distance means the same in both
+    for d, rows in enumerate((x, y)):
+        w, b = maps[d]
+        scores = rows @ w + b
+        mu, sd = scores.mean(0), scores.std(0) + 1e-8
+        maps[d] = ((w / sd).astype(np.float32), ((b - mu) / sd).astype(np.float32))
     u, v = x @ maps[0][0] + maps[0][1], y @ maps[1][0] + maps[1][1]
     corr = [float(np.corrcoef(u[:, i], v[:, i])[0, 1]) for i in range(components)]
     return maps, {"rows": int(len(x)), "components": components, "canonical_correlations": corr,
