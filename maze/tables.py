@@ -9,7 +9,7 @@ from typing import Any, Mapping
 from maze.envs import DEFAULT_TARGET_GOALS
 from xrobot.table.spec import Family, Protocol, Table, Variant, register_family, register_table
 
-__all__ = ["MazeFamily", "PROTOCOLS", "PAPER_T2", "PAPER_T1"]
+__all__ = ["MazeFamily", "PROTOCOLS", "PAPER_T2", "PAPER_T1", "PAPER_T2_RL", "PAPER_T6"]
 
 #: The paper's Table 2 (zero-shot success; nine seeds x three goals) and Table 1 (alignment MSE).
 PAPER_T2 = {
@@ -23,11 +23,33 @@ PAPER_T2 = {
     ("MR", "medium"): {"ours": (0.39, 0.17), "ours-s": (0.48, 0.24), "gama": (0.00, 0.00)},
 }
 PAPER_T1 = {
-    ("O", "umaze"): {"ours": (0.11, 0.06), "ours-s": (1.98, 0.54), "gama": (0.09, 0.04)},
-    ("O", "medium"): {"ours": (0.21, 0.26), "ours-s": (4.49, 2.49), "gama": (0.08, 0.02)},
-    ("OA", "umaze"): {"ours": (4.50, 1.75), "ours-s": (1.72, 0.73), "gama": (0.11, 0.03)},
-    ("OA", "medium"): {"ours": (2.26, 1.89), "ours-s": (2.88, 0.57), "gama": (0.10, 0.05)},
+    ("O", "umaze"): {"ours": (0.11, 0.06), "ours-s": (1.98, 0.54), "gama": (0.09, 0.04), "cca": (1.99, 2.74),
+                     "ifo": (3.60, 1.34)},
+    ("O", "medium"): {"ours": (0.21, 0.26), "ours-s": (4.49, 2.49), "gama": (0.08, 0.02), "cca": (0.01, 0.01),
+                      "ifo": (4.71, 0.76)},
+    ("OA", "umaze"): {"ours": (4.50, 1.75), "ours-s": (1.72, 0.73), "gama": (0.11, 0.03), "cca": (1.99, 2.74),
+                      "ifo": (3.60, 1.34)},
+    ("OA", "medium"): {"ours": (2.26, 1.89), "ours-s": (2.88, 0.57), "gama": (0.10, 0.05), "cca": (0.01, 0.01),
+                       "ifo": (4.71, 0.76)},
 }
+#: Table 2's CCA and IfO columns: success after RL adaptation in the target domain (not zero-shot).
+PAPER_T2_RL = {
+    ("O", "umaze"): {"cca": (0.45, 0.35), "ifo": (0.06, 0.11)},
+    ("O", "medium"): {"cca": (0.10, 0.14), "ifo": (0.00, 0.01)},
+    ("OA", "umaze"): {"cca": (0.45, 0.35), "ifo": (0.02, 0.04)},
+    ("OA", "medium"): {"cca": (0.10, 0.14), "ifo": (0.03, 0.08)},
+    ("D", "umaze"): {"cca": (1.00, 0.00), "ifo": (0.13, 0.10)},
+    ("D", "medium"): {"cca": (0.48, 0.35), "ifo": (0.00, 0.01)},
+    ("MR", "umaze"): {"cca": (0.03, 0.07), "ifo": (0.00, 0.00)},
+    ("MR", "medium"): {"cca": (0.00, 0.00), "ifo": (0.00, 0.00)},
+}
+#: Table 6 (App. B.5): XIRL after SAC adaptation, Maze2D-O (equal to OA for XIRL).
+PAPER_T6 = {("O", "umaze"): {"ours": (0.76, 0.33), "ours-s": (0.42, 0.41), "xirl": (0.30, 0.33)},
+            ("O", "medium"): {"ours": (0.97, 0.07), "ours-s": (0.54, 0.40), "xirl": (0.03, 0.09)}}
+#: The baselines that adapt by RL, and the CPU protocol's environment steps for them (the paper:
+#: 200k for DDPG, 800k for XIRL's SAC; see the cpu protocol's description).
+RL_METHODS = ("cca", "ifo", "xirl")
+CPU_ENV_STEPS = 20_000
 _LAMBDAS = (0.0, 0.1, 0.5, 2.0, 10.0)
 _PAPER_T3 = {  # Table 3: ours-s on the medium mazes against lambda
     "O": (1.00, 0.00, 0.67, 0.40, 0.67, 0.40, 0.07, 0.09, 0.53, 0.33),
@@ -58,14 +80,16 @@ PROTOCOLS = {p.name: p for p in (
              {"scale": "paper", "episodes": 50, "video": 2}, tuple(range(9)), 3),
     Protocol("cpu", "this machine's: the small scale (about 1k trajectories per domain), 30 alignment epochs of "
                     "500 steps, 20 adaptation epochs of at least 500 steps, Maze-D / MR at width and batch 256, "
-                    "50 zero-shot episodes, three seeds x one target goal per maze",
+                    f"the RL baselines (cca, ifo, xirl) {CPU_ENV_STEPS // 1000}k environment steps (paper: 200k, "
+                    "XIRL 800k), 50 zero-shot episodes, three seeds x one target goal per maze; each method takes "
+                    "the options of these it has",
              {"scale": "small", "align_epochs": 30, "max_steps_per_epoch": 500, "adapt_epochs": 20,
-              "min_steps_per_epoch": 500, "episodes": 50, "video": 1, "threads": 1}, (0, 1, 2), 1,
-             _narrow_hard_settings),
+              "min_steps_per_epoch": 500, "env_steps": CPU_ENV_STEPS, "episodes": 50, "video": 1, "threads": 1},
+             (0, 1, 2), 1, _narrow_hard_settings),
     Protocol("quick", "a smoke test: 2 demos per goal, 1 + 1 epochs of at most 3 steps, 2 zero-shot episodes, no "
                       "score or picture, one seed x one target goal",
              {"demos": 2, "align_epochs": 1, "adapt_epochs": 1, "max_steps_per_epoch": 3, "min_steps_per_epoch": None, "episodes": 2,
-              "source_episodes": 1, "video": 0, "score": False, "picture": False,
+              "env_steps": 200, "source_episodes": 1, "video": 0, "score": False, "picture": False,
               "threads": 1}, (0,), 1),
 )}
 
@@ -75,6 +99,7 @@ class MazeFamily(Family):
     protocols = PROTOCOLS
     module = __name__
     columns = (("alignment MSE", lambda m: (m.get("alignment") or {}).get("alignment_mse")),
+               ("paper's alignment MSE (Table 1)", lambda m: _paper_t1(m)),
                ("proxy check, target", lambda m: next(reversed(list(
                    m["proxy_check"]["domains"].values())))["success_rate"] if m.get("proxy_check") else None))
 
@@ -89,6 +114,8 @@ class MazeFamily(Family):
         from maze.transfer import MazeTransferConfig
         from xrobot.pipeline.recipes import apply_recipe
 
+        # a recipe's method is ours or ours-s (the maze's default method is ours): both take the same options
+        options = _method_options(options, variant.options.get("method") or "ours")
         given = {**options, **row, **variant.options, "seed": seed, "target_goal": target, "progress": False}
         cfg = (apply_recipe(MazeTransferConfig, RECIPES, variant.recipe, given) if variant.recipe
                else MazeTransferConfig(**given))
@@ -120,6 +147,27 @@ class MazeFamily(Family):
                                             action_noise=noise, progress=True))
             if res.interrupted:
                 raise KeyboardInterrupt
+
+
+def _paper_t1(metrics: Mapping[str, Any]) -> float | None:
+    """The paper's Table 1 mean for a run's setting, maze and method (None where it has none)."""
+    c = metrics.get("config") or {}
+    ref = PAPER_T1.get((c.get("setting"), c.get("maze")), {}).get(c.get("method"))
+    return None if ref is None else ref[0]
+
+
+def _method_options(options: Mapping[str, Any], method: str) -> dict[str, Any]:
+    """A protocol's options less the method-dependent ones ``method`` does not take (the cpu
+    protocol's epochs are not CCA's, its environment steps not the method's): one protocol for
+    every column, each method reading its own budget from it."""
+    from maze.transfer import MazeDomain
+    from xrobot.methods import get_method
+    from xrobot.methods.base import METHOD_RUN_OPTIONS
+    from xrobot.pipeline.options import TRAINING_OPTIONS
+
+    governed = (set(TRAINING_OPTIONS) | set(METHOD_RUN_OPTIONS) | set(MazeDomain.method_options)) - {"method"}
+    accepts = get_method(method).accepts
+    return {k: v for k, v in options.items() if k not in governed or k in accepts}
 
 
 register_family(MazeFamily())
@@ -154,6 +202,21 @@ for _table in (
            Variant("ours-s", {"method": "ours-s"}), Variant("ours-s mmd", {"method": "ours-s", "align_loss": "mmd"})),
           tuple({"setting": s, "maze": m} for s in ("O", "OA", "D") for m in ("umaze", "medium")),
           _paper_by_row({k: {m: v for m, v in row.items() if m != "gama"} for k, row in PAPER_T2.items()})),
+    Table("table1", "maze", "Table 1: alignment MSE of every method with a state map (the paper's beside it), "
+                            "with each run's success (zero-shot; CCA and IfO after RL)",
+          tuple(Variant(m, {"method": m}) for m in ("ours", "ours-s", "gama", "cca", "ifo")), _ROWS[:4],
+          _paper_by_row({k: {**PAPER_T2[k], **PAPER_T2_RL[k]} for k in PAPER_T1})),
+    Table("table2-rl", "maze", "Table 2's CCA and IfO columns: success after RL adaptation in the target domain "
+                               "(DDPG on App. C.4's tracking reward; not zero-shot)",
+          (Variant("cca", {"method": "cca"}), Variant("ifo", {"method": "ifo"})), _ROWS, _paper_by_row(PAPER_T2_RL)),
+    Table("table6", "maze", "Table 6: XIRL (TCC embedding, SAC on its goal-distance reward) beside the method, "
+                            "Maze2D-O (equal to OA for XIRL)",
+          tuple(Variant(m, {"method": m}) for m in ("ours", "ours-s", "xirl")),
+          tuple({"setting": "O", "maze": m} for m in ("umaze", "medium")), _paper_by_row(PAPER_T6)),
+    Table("fig8", "maze", "Figure 8: the demonstration-conditioned Transformer (Cond, zero-shot given the target "
+                          "task's source demo) beside the method, Maze2D (the paper gives Fig. 8 as bars only: "
+                          "no numbers to print beside ours)",
+          tuple(Variant(m, {"method": m}) for m in ("ours", "ours-s", "cond")), _ROWS[:4]),
     Table("maze-recipes", "maze", "The recipes: the package's default against the paper's method",
           (Variant("default recipe", recipe="default"), Variant("paper recipe", recipe="paper")), _ROWS[:6]),
 ):
