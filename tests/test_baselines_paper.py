@@ -18,6 +18,8 @@ pytest.importorskip("dtaidistance")
 
 from xrobot.errors import XRobotError  # noqa: E402
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 
 # -- maths ---------------------------------------------------------------------------------------
 def _walks(rng, n: int, length: int, dim: int = 4) -> list[np.ndarray]:
@@ -154,6 +156,30 @@ def test_cond_attends_to_the_demo():
             s, a, _ = traj(k)
             out = model.forward_seq(torch.from_numpy(s)[None], torch.from_numpy(a)[None], pad, obs, pad, 1)
             assert torch.all(torch.sign(out) == np.sign(sign[k]))
+
+
+def test_cond_training_resumes_bit_for_bit(tmp_path):
+    """Two epochs, interrupted, then the third from the saved state: the weights of three epochs
+    in one go (weights, optimiser and the pair draw's generator are all in the state file)."""
+    from xrobot.methods.cond import CondModel
+    from xrobot.methods.cond.training_cond import train_cond
+
+    rng = np.random.default_rng(0)
+    traj = lambda k: (rng.normal(size=(6, 3)).astype(np.float32), rng.uniform(-1, 1, (6, 2)).astype(np.float32), k)
+    demos = [traj(k) for k in (0, 1) for _ in range(2)]
+    agents = [demos, [traj(k) for k in (0, 1) for _ in range(3)]]
+    finals = []
+    for split in (False, True):
+        torch.manual_seed(0)
+        model = CondModel([3, 3], [2, 2], 2, _tiny_cond_config(epochs=3, batch_size=2))
+        state = tmp_path / f"state{split}.pt"
+        if split:
+            train_cond(model, demos, agents, _tiny_cond_config(epochs=2, batch_size=2), state)
+        hist = train_cond(model, demos, agents, _tiny_cond_config(epochs=3, batch_size=2), state)
+        assert hist["epoch"] == [1, 2, 3]
+        finals.append({k: v.clone() for k, v in model.state_dict().items()})
+    for k in finals[0]:
+        torch.testing.assert_close(finals[0][k], finals[1][k], rtol=0, atol=0)
 
 
 @pytest.mark.parametrize("algorithm", ["ddpg", "sac"])

@@ -6,9 +6,9 @@ registered method, ``--method ifo``.
     adapt   DDPG in the target domain on the target task, reward
             ``-mean_tau ||g(s_y^t) - f(s_x,tau^t)||^2`` over the source's target-task demos
 
-DTW compares the two demos' states directly, so the domains' states must have one size (Maze2D,
-Maze-D); on Maze-MR (point vs ant) they are compared on the shared x-y position of each
-(``pos``, the first two components of either state, mirrored by the setting's swap).
+DTW compares the two demos' (normalised) states directly where the domains' states have one size
+(Maze2D, Maze-D); on Maze-MR (point vs ant) it compares each state's first two normalised
+components, its x-y position (our choice: the paper does not say what its DTW compared there).
 Not zero-shot: the adaptation interacts with the target domain (``--env-steps``; paper 200k).
 """
 
