@@ -280,6 +280,7 @@ def test_refusals_write_nothing(data_dir, tmp_path):
     for method, options, match in (
             ("cca", {"lam": 0.3}, r"--lam \(lam=0.3\) is not an option of method 'cca'; its options: --env-steps"),
             ("cond", {"env_steps": 10}, "--env-steps .* is not an option of method 'cond'"),
+            ("cond", {"min_steps_per_epoch": 5}, "--min-steps-per-epoch .* is not an option of method 'cond'"),
             ("ours", {"env_steps": 10}, "--env-steps .* is not an option of method 'ours'"),
             ("ifo", {"compare_no_adv": True}, "--compare-no-adv .* is not an option of method 'ifo'"),
             ("xirl", {"setting": "OA"}, "runs on setting O only.*valid settings: O"),

@@ -29,7 +29,9 @@ MAX_LEN = {"umaze": 250, "medium": 400}
 
 class CondMethod(Method):
     names = ("cond",)
-    accepts = frozenset({"align_epochs", "max_steps_per_epoch", "min_steps_per_epoch", "lr", "batch_size", "width"})
+    # no --min-steps-per-epoch: an epoch is a pass over whole trajectories (App. C.4's 100 of them),
+    # and a table protocol's floor, sized for per-sample batches, would multiply Cond's passes
+    accepts = frozenset({"align_epochs", "max_steps_per_epoch", "lr", "batch_size", "width"})
     checkpoint_kind = COND_KIND
 
     def training_config(self, cfg, domain, **overrides):
@@ -38,7 +40,7 @@ class CondMethod(Method):
                               f"not on this domain")
         budget = budget_overrides(cfg)
         options = dict(seed=cfg.seed, device=cfg.device, max_len=MAX_LEN.get(cfg.maze, 250),
-                       max_steps_per_epoch=cfg.max_steps_per_epoch, min_steps_per_epoch=cfg.min_steps_per_epoch)
+                       max_steps_per_epoch=cfg.max_steps_per_epoch)
         options.update({k: budget[k] for k in ("lr", "batch_size") if k in budget})
         if cfg.align_epochs is not None:
             options["epochs"] = cfg.align_epochs
