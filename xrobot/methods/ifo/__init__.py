@@ -9,6 +9,10 @@ registered method, ``--method ifo``.
 DTW compares the two demos' (normalised) states directly where the domains' states have one size
 (Maze2D, Maze-D); on Maze-MR (point vs ant) it compares each state's first two normalised
 components, its x-y position (our choice: the paper does not say what its DTW compared there).
+On Maze2D the target's axes are swapped (and negated on OA), so DTW on the states themselves pairs
+them by how their components evolve over time rather than by what they mean: the paper's literal
+protocol, whose IfO alignment is its worst (Table 1: MSE 3.6-4.7). Gupta et al.'s refinement
+(DTW again in the learnt feature space) is not in the paper's description and not done here.
 Not zero-shot: the adaptation interacts with the target domain (``--env-steps``; paper 200k).
 """
 
