@@ -18,8 +18,9 @@ __all__ = ["add_maze_commands", "main", "QUICK"]
 
 #: ``--quick``: a first run in about a minute on a laptop CPU.
 #: (no floor on the steps: the default recipe's 500 would exceed the cap)
+#: (each method takes the options of these it has: the RL baselines 2000 environment steps)
 QUICK = {"scale": "tiny", "align_epochs": 3, "adapt_epochs": 3, "max_steps_per_epoch": 100,
-         "min_steps_per_epoch": None, "episodes": 10, "video": 2, "proxy_check_episodes": 5}
+         "min_steps_per_epoch": None, "episodes": 10, "video": 2, "proxy_check_episodes": 5, "env_steps": 2000}
 
 
 def add_maze_commands(subparsers) -> argparse.ArgumentParser:

@@ -300,3 +300,17 @@ def test_the_baselines_refuse_the_robot_domain():
     for method in ("cca", "cond"):
         with pytest.raises(XRobotError, match=f"--method {method} .*maze transfer"):
             TransferConfig(method=method).validate()
+
+
+def test_quick_and_the_default_recipe_give_each_baseline_the_options_it_takes():
+    from maze.cli import QUICK
+    from maze.recipes import RECIPES
+    from maze.transfer import MazeTransferConfig
+    from xrobot.pipeline.recipes import apply_recipe
+
+    resolve = lambda method: apply_recipe(MazeTransferConfig, RECIPES, "default", {"method": method, "setting": "O"},
+                                          QUICK).validate()
+    cca, cond, ours = resolve("cca"), resolve("cond"), resolve("ours")
+    assert (cca.env_steps, cca.align_epochs, cca.max_steps_per_epoch, cca.scale) == (2000, None, None, "tiny")
+    assert (cond.env_steps, cond.align_epochs, cond.max_steps_per_epoch) == (None, 3, 100)
+    assert (ours.env_steps, ours.align_epochs, ours.align_loss) == (None, 3, "mmd")

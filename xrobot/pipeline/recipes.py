@@ -58,5 +58,8 @@ def apply_recipe(cls: type, recipes: dict[str, Recipe], name: str, given: dict[s
     if method in method_names():  # (an unknown method is refused by the config's validation)
         # (the method itself is the recipe's choice, whichever method's options list names it)
         governed = {o for m in method_names() for o in get_method(m).accepts} - {"method"}
-        values = {k: v for k, v in values.items() if k not in governed or k in get_method(method).accepts}
+        keep = lambda k: k not in governed or k in get_method(method).accepts
+        values = {k: v for k, v in values.items() if keep(k)}
+        # a bundle (--quick) is a budget for whichever method runs: it gives each the options it takes
+        chosen = {**{k: v for k, v in (bundle or {}).items() if keep(k)}, **given}
     return cls(**{**values, **chosen, "recipe": name, "recipe_overrides": overridden or None})
