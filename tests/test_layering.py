@@ -1,7 +1,8 @@
 """DESIGN.md's dependency rules, enforced.
 
 The toolkit (``xrobot.core``) and ``xrobot.data`` import no simulator, no method, no domain and no
-``maze``; methods import no domain and no simulator; nothing in ``xrobot`` imports ``maze`` (domains
+``maze``; methods import no domain and no simulator (gymnasium's env interface, through which the
+RL baselines act in a domain's env, is allowed); nothing in ``xrobot`` imports ``maze`` (domains
 plug in through entry points, :mod:`xrobot.domains`); reports take numbers (no models, no torch,
 not even inside a function); the first-party modules import each other without a circle; no module
 does work at import time beyond registrations (no import hooks, no classes defined inside
@@ -27,7 +28,9 @@ SIMULATORS = ("mujoco", "robosuite", "gymnasium", "gymnasium_robotics")
 DOMAINS = ("xrobot.arm", "maze")
 METHODS = ("xrobot.methods",)
 PURE_BANNED = SIMULATORS + DOMAINS + METHODS
-METHOD_BANNED = SIMULATORS + DOMAINS
+# a method may speak gymnasium's env interface (the RL baselines adapt in the env a domain hands
+# them), never a simulator or a domain
+METHOD_BANNED = tuple(s for s in SIMULATORS if s != "gymnasium") + DOMAINS
 REPORT_BANNED = ("torch", "xrobot.methods", "xrobot.core.checkpoint", "xrobot.core.runtime")
 
 

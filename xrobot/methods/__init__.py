@@ -29,7 +29,7 @@ from xrobot.methods import registry
 from xrobot.methods.registry import register_method
 
 __all__ = ["Method", "Trained", "register_method", "get_method", "method_names", "load_policy",
-           "policy_from_run", "checkpoint_kind", "governed_options"]
+           "policy_from_run", "checkpoint_kind", "governed_options", "BUILTIN_MODULES"]
 
 
 def method_names() -> tuple[str, ...]:
@@ -111,10 +111,25 @@ def governed_options(cfg_cls: type) -> set[str]:
     return out & {f.name for f in dataclasses.fields(cfg_cls)}
 
 
+#: The built-in methods' modules, in the order ``--method`` lists them: the paper's method, GAMA,
+#: the robot's calibration, the paper's other baselines. Each registers itself when imported.
+BUILTIN_MODULES = ("xrobot.methods.latent.method_latent", "xrobot.methods.gama.method_gama",
+                   "xrobot.methods.shared_features.method_shared_features", "xrobot.methods.cca.method_cca",
+                   "xrobot.methods.cond.method_cond", "xrobot.methods.ifo.method_ifo",
+                   "xrobot.methods.xirl.method_xirl")
+
+
 def _load_builtin() -> None:
-    """Register the built-in methods on first use: each ``method_<name>`` module registers itself
-    when imported, in this order (the paper's method, then its baselines, then calibration)."""
-    if not registry.REGISTRY:
-        import xrobot.methods.latent.method_latent  # noqa: F401
-        import xrobot.methods.gama.method_gama  # noqa: F401
-        import xrobot.methods.shared_features.method_shared_features  # noqa: F401
+    """Import every built-in method's module (each registers itself; an import already made costs
+    nothing), then order the registry as :data:`BUILTIN_MODULES` lists them, methods registered
+    from elsewhere after them, whatever was imported first."""
+    import importlib
+
+    for module in BUILTIN_MODULES:  # (the layering test reads each method's own files)
+        importlib.import_module(module)
+    rank = {m: i for i, m in enumerate(BUILTIN_MODULES)}
+    order = sorted(registry.REGISTRY.items(),
+                   key=lambda item: rank.get(type(item[1]).__module__, len(rank)))  # stable: ties keep theirs
+    if list(registry.REGISTRY) != [name for name, _ in order]:
+        registry.REGISTRY.clear()
+        registry.REGISTRY.update(order)

@@ -49,6 +49,12 @@ def training_rows(metrics: dict) -> list[tuple[str, object]]:
                      f"({tp['training_gflops']:.1f} GFLOP/s of {tp['matmul_gflops']:.1f} GFLOP/s float32 matmul)"))
     elif history.get("samples_per_s"):
         rows.append(("alignment throughput", f"{np.mean(history['samples_per_s']):.0f} samples/s"))
+    curve = ph.get("adapt", {}).get("learning_curve")
+    if curve:
+        last = curve[-1]
+        rows.append(("RL adaptation", f"{ph['adapt'].get('algorithm', 'rl').upper()}, {last['env_steps']} environment "
+                                      f"steps, {last['episodes']} episodes; last episodes' success "
+                                      f"{last['success_rate']:.2f}, return {last['episode_return']:.3g}"))
     for name, phase in ph.items():
         if isinstance(phase, dict) and "seconds" in phase:
             rows.append((f"{name} time", f"{phase['seconds']:.1f} s"))
@@ -60,11 +66,24 @@ def training_rows(metrics: dict) -> list[tuple[str, object]]:
 #: (history key, chart title) of the alignment curves, one chart each: their scales differ.
 _ALIGN_CURVES = (("bc_loss", "BC loss"), ("adv_loss", "adversarial loss"), ("gen_loss", "generator loss"),
                  ("disc_loss", "discriminator loss"), ("disc_accuracy", "discriminator accuracy"),
-                 ("anchor_loss", "gripper-position anchor loss"), ("action_anchor_loss", "action anchor loss"))
+                 ("anchor_loss", "gripper-position anchor loss"), ("action_anchor_loss", "action anchor loss"),
+                 ("feature_loss", "feature loss (IfO)"), ("translation_loss", "translation loss (IfO)"),
+                 ("tcc_loss", "TCC loss (XIRL)"))
 
 #: One line per chart, printed under it: what the curve looks like when training is healthy (D is
 #: the number of domains; lambda 0 trains no alignment term, so its discriminator wins, as it should).
 HEALTHY = {
+    "feature_loss": "Healthy: falls and levels off: IfO's encoders map both domains' states of a matched pair "
+                    "to nearby features.",
+    "translation_loss": "Healthy: falls and levels off: IfO's context translation predicts the target "
+                        "domain's features from the source demo's; a plateau high above the feature loss means "
+                        "the pairs DTW matched disagree.",
+    "tcc_loss": "Healthy: falls well below its start (log of the sequence length at chance): XIRL's embedding "
+                "cycles back to the same step across domains.",
+    "rl_success_rate": "Healthy: rises from 0 as the RL policy learns to follow the aligned source demo "
+                       "(App. C.4's tracking reward); flat at 0 to the end means the budget (--env-steps) is too small.",
+    "rl_episode_return": "Healthy: rises and levels off; a return that rises while the success rate stays at 0 "
+                         "is a policy that tracks the demo part of the way.",
     "bc_loss": "Healthy: falls fast, then levels off, and each domain's share (bc_loss_domain<d>) with it; "
                "a share that stays high is a robot the policy does not imitate.",
     "adv_loss": "Healthy with lambda > 0: stays low (the default confusion loss is 0 when the discriminator "
@@ -111,6 +130,11 @@ def training_charts(metrics: dict) -> list[tuple[str, dict, str]]:
         if key in adapt:
             out.append((f"adaptation: {title}", {key: adapt[key]},
                         HEALTHY["adapt_bc_loss" if key == "bc_loss" else key]))
+    if adapt.get("env_steps"):  # an RL adaptation's learning curve, one point per logged window
+        every = adapt["env_steps"][0]
+        for key, title in (("success_rate", "success rate"), ("episode_return", "episode return")):
+            out.append((f"adaptation (RL): {title} of the last episodes, every {every} environment steps",
+                        {key: adapt[key]}, HEALTHY[f"rl_{key}"]))
     return out
 
 

@@ -30,7 +30,8 @@ class RunDir:
 
     #: Every file and folder a run writes into its directory (:meth:`clear` removes just these).
     RUN_FILES = ("config.json", "status.json", "checkpoint.pt", "aligned.pt", "align_state.pt", "metrics.json",
-                 "report.html", "latent.svg", "diagnosis.json", "action_transfer.json", "videos", "evaluations")
+                 "report.html", "latent.svg", "diagnosis.json", "action_transfer.json", "videos", "evaluations",
+                 "method_state")
 
     def _leftover(self, name: str) -> bool:
         """The lock file, or a temporary file of an atomic write cut short (``.status.json.*.tmp``)."""
