@@ -651,3 +651,20 @@ def test_a_damaged_export_or_table_manifest_is_one_line(export_space, capsys):
     (table / TABLE_MANIFEST).write_text("[]")
     _refused([*TABLE, "--out", table, "--report-only"], capsys, export_space,
              "table manifest '" + str(table / TABLE_MANIFEST) + "' is damaged (it holds JSON a list")
+
+
+def test_an_attempt_is_committed_only_with_its_demo(tmp_path, monkeypatch):
+    """A resumed collection continues after the file's last recorded attempt: an attempt
+    committed without its demo (a kill between the two) would be skipped, and the rerun's demos
+    would differ from an uninterrupted run's (found by scripts/kill_soak.py)."""
+    monkeypatch.setattr(DemoWriter, "COMMIT_EVERY_S", 0.0)
+    monkeypatch.setattr(DemoWriter, "COMMIT_COST_FACTOR", 0.0)
+    path = tmp_path / "Sawyer_osc.hdf5"
+    w = DemoWriter(path, synthetic_header())
+    first = synthetic_episode(0, 0)
+    w.record_attempt(first)
+    w.add(first)
+    w.record_attempt(synthetic_episode(0, 1))  # the next attempt, its demo not yet written
+    with DemoFile(path) as f:  # what a kill -9 here would leave
+        assert f.demos() == ["demo_0"] and f.stats()[0].last_attempt == 0
+    w.close()

@@ -157,7 +157,7 @@ class DemoWriter:
 
     #: The shortest time between two commits (seconds); a commit copies the whole file, so the
     #: time between commits is also at least :data:`COMMIT_COST_FACTOR` times what the last one took.
-    COMMIT_EVERY_S = 5.0
+    COMMIT_EVERY_S = 1.0
     COMMIT_COST_FACTOR = 20.0
 
     def __init__(self, path: str | os.PathLike, header: dict):
@@ -323,7 +323,9 @@ class DemoWriter:
         except OSError as e:
             self._abandon()
             raise self._write_error(e) from None
-        self._written()
+        # no commit here: an attempt committed without the demo that :meth:`add` writes next
+        # would be skipped by a resumed collection, which continues after the last attempt
+        self._dirty = True
 
     def add(self, ep: Episode) -> str:
         """Write one successful episode (into the working copy; in the file from the next commit)

@@ -416,6 +416,19 @@ def _remove_own(out: Path) -> None:
             d.rmdir()  # only an empty one
 
 
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two directories in one step (Linux ``renameat2(RENAME_EXCHANGE)``), so a kill leaves
+    one export or the other in place, never a half-removed one; False where it is not supported."""
+    import ctypes
+
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
 def _write_manifest(tmp: Path, source: Path, complete: bool) -> None:
     from xrobot import __version__
     from xrobot.safeio import write_json
@@ -609,6 +622,11 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
     except OSError as e:
         shutil.rmtree(tmp, ignore_errors=True)
         raise disk_error(f"the export {str(tmp)!r}", e) from None
+    if out.exists() and any(out.iterdir()) and _exchange(tmp, out):
+        # the new export is in place in one step; the earlier one (all ours) is now in OUT.partial
+        shutil.rmtree(tmp, ignore_errors=True)
+        return ExportResult(out, len(episodes), data_rows, len(tasks), fps, src.robot_type,
+                            [video_key] if use_video else [], notes)
     if out.exists():
         _remove_own(out)  # an earlier export's files only (_check_out refused any other)
     try:
