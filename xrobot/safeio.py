@@ -152,7 +152,11 @@ class RunLock:
         import fcntl
 
         while self._fd is None:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            except OSError as e:
+                raise XRobotError(f"cannot lock {self.what} {str(self.target)!r}: cannot create "
+                                  f"{str(self.path)!r}: {e.strerror or e}") from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as e:
@@ -162,7 +166,14 @@ class RunLock:
                     raise XRobotError(f"{self.what} {str(self.target)!r} is in use by another process"
                                       f"{' (pid ' + holder + ')' if holder else ''}; wait for it to end or stop it, "
                                       f"then rerun") from None
-                raise
+                if e.errno in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS):
+                    # a file system without locks (some NFS mounts): go on, unprotected, and say so
+                    import sys
+
+                    print(f"warning: {str(self.path)!r}: this file system takes no locks; nothing stops a "
+                          f"second process from writing {str(self.target)!r} at the same time", file=sys.stderr)
+                    return self
+                raise XRobotError(f"cannot lock {self.what} {str(self.target)!r}: {e.strerror or e}") from None
             try:
                 same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
             except FileNotFoundError:
