@@ -509,6 +509,8 @@ def runs(tmp_path_factory) -> Path:
     (broken / "config.json").write_text(json.dumps({"transfer": {}}))
     (broken / "checkpoint.pt").write_bytes(b"PK\x03\x04 truncated")
     (root / "file.txt").write_text("a file")
+    whole = _two_demo_file(root / "whole.hdf5").read_bytes()
+    (root / "UR5e_osc.hdf5").write_bytes(whole[: len(whole) // 2])  # a demo file cut short
     return root
 
 
@@ -543,6 +545,11 @@ NONSENSE = [
     (["evaluate", "{root}/cutrun"], "status.json '{root}/cutrun/status.json' is damaged (not valid JSON"),
     (["transfer", "--out", "{root}/cutrun"], "status.json '{root}/cutrun/status.json' is damaged"),
     (["outcomes", "{root}/cutrun"], "metrics.json '{root}/cutrun/metrics.json' is damaged (it is empty)"),
+    (["collect", "--robot", "UR5e", "--tasks", "0", "--episodes", "1", "--out", "{root}/UR5e_osc.hdf5"],
+     "cannot read demo file '{root}/UR5e_osc.hdf5': Unable to synchronously open file (truncated file"),
+    (["export", "{root}/UR5e_osc.hdf5", "--out", "{root}/ds"], "cannot read demo file '{root}/UR5e_osc.hdf5'"),
+    (["transfer", "--src", "Sawyer", "--tgt", "UR5e", "--data-dir", "{root}", "--out", "{root}/new"],
+     "cannot read demo file '{root}/UR5e_osc.hdf5'"),
 ]
 
 
