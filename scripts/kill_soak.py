@@ -10,6 +10,9 @@ complete is ever lost: issue 38's soak test, on the maze's point domain (seconds
    exactly the reference's demos.
 3. ``xrobot export`` of the finished file is killed the same way: after each kill ``--out`` is
    absent or a complete export, and a rerun (``--overwrite`` when one exists) always succeeds.
+4. With ``--transfer``, a small ``xrobot maze transfer`` is killed the same way (resuming between
+   kills): its status and config always read back, no kill leaves the run locked, and the finished
+   run's success rate is the uninterrupted run's.
 
 Prints one line per kill and a summary; exits 1 if any check failed. Run from the repository:
 ``python scripts/kill_soak.py --kills 20 --work /tmp/soak``.
@@ -64,6 +67,58 @@ def _kill_at_random(cmd: list[str], seconds: float, rng: np.random.Generator) ->
         return wait, None
 
 
+def _transfer_cmd(work: Path, out: str) -> list[str]:
+    """A small maze transfer (seconds per phase), its demos in ``WORK/tdata``."""
+    return [sys.executable, "-m", "xrobot", "maze", "transfer", "--setting", "O", "--maze", "umaze", "--demos", "20",
+            "--align-epochs", "4", "--adapt-epochs", "4", "--max-steps-per-epoch", "30", "--min-steps-per-epoch", "30",
+            "--episodes", "4", "--source-episodes", "1", "--video", "0", "--no-score", "--no-picture", "--threads", "1",
+            "--data-dir", str(work / "tdata"), "--out", str(work / out), "--no-progress"]
+
+
+def _transfer_soak(work: Path, kills: int, rng: np.random.Generator, failures: list[str]) -> None:
+    """Kill -9 a transfer at random moments, resuming between kills: its status and config must
+    always read back, no kill may leave the directory locked, and the finished run must report what
+    an uninterrupted one does."""
+    import torch
+
+    from xrobot.report import RunDir
+
+    subprocess.run(_transfer_cmd(work, "tref"), check=True, capture_output=True)  # collects tdata too
+    t = time.time()
+    subprocess.run(_transfer_cmd(work, "tref2"), check=True, capture_output=True)  # the same, data collected
+    full = time.time() - t
+    ref = RunDir(work / "tref").read_metrics()
+    ref2 = RunDir(work / "tref2").read_metrics()
+    print(f"transfer reference: success {ref['success_rate']:.2f} in {full:.0f} s; an identical second run: "
+          f"success {ref2['success_rate']:.2f}")
+    run = RunDir(work / "tsoak")
+    for i in range(kills):
+        if run.path.exists() and run.read_status().get("state") == "complete":
+            shutil.rmtree(run.path)
+        at, code = _kill_at_random(_transfer_cmd(work, "tsoak"), full, rng)
+        try:
+            state = run.read_status().get("state", "-") if run.path.exists() else "absent"
+            if run.config.exists():
+                run.read_config()
+        except Exception as e:
+            failures.append(f"transfer kill {i}: {type(e).__name__}: {e}")
+            continue
+        print(f"transfer kill {i + 1}/{kills} at {at:.1f} s{' (it had ended, exit ' + str(code) + ')' if code is not None else ''}: "
+              f"status {state}")
+    done = subprocess.run(_transfer_cmd(work, "tsoak"), capture_output=True, text=True)
+    if done.returncode != 0:
+        failures.append(f"transfer rerun: exit {done.returncode}: {done.stderr.strip()[-300:]}")
+        return
+    got = run.read_metrics()
+    same_weights = all(torch.equal(a, b) for a, b in zip(
+        torch.load(run.checkpoint, weights_only=True)["model_state"].values(),
+        torch.load(RunDir(work / "tref").checkpoint, weights_only=True)["model_state"].values()))
+    print(f"transfer rerun: exit 0, success {got['success_rate']:.2f} (uninterrupted {ref['success_rate']:.2f}); "
+          f"checkpoint weights identical to the uninterrupted run's: {same_weights}")
+    if got["success_rate"] != ref["success_rate"]:
+        failures.append(f"transfer rerun: success {got['success_rate']} != uninterrupted {ref['success_rate']}")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--kills", type=int, default=20, help="kills of each command (default 20)")
@@ -71,6 +126,7 @@ def main() -> int:
     p.add_argument("--goals", default="0,4", help="goals collected (default 0,4)")
     p.add_argument("--work", default="runs/kill_soak", help="scratch directory (emptied first)")
     p.add_argument("--seed", type=int, default=0, help="seed of the kill times")
+    p.add_argument("--transfer", action="store_true", help="also kill a small maze transfer (minutes)")
     args = p.parse_args()
     rng = np.random.default_rng(args.seed)
     work = Path(args.work)
@@ -143,6 +199,8 @@ def main() -> int:
             failures.append(f"export rerun: exit {rerun.returncode}: {rerun.stderr.strip()[-300:]}")
         print(f"export rerun: exit {rerun.returncode}")
 
+    if args.transfer:
+        _transfer_soak(work, args.kills, rng, failures)
     print(f"{len(failures)} failures" + "".join(f"\n  {f}" for f in failures))
     return 1 if failures else 0
 

@@ -675,3 +675,36 @@ def test_an_attempt_is_committed_only_with_its_demo(tmp_path, monkeypatch):
     with DemoFile(path) as f:  # what a kill -9 here would leave
         assert f.demos() == ["demo_0"] and f.stats()[0].last_attempt == 0
     w.close()
+
+
+def test_a_partial_folder_killed_while_it_was_cleared_or_marked_is_still_ours(export_space, capsys):
+    """Kills found by scripts/kill_soak.py: an export's working folder is marked before anything
+    else goes in, and cleared with its manifest last, so every state a kill leaves is recognised."""
+    from xrobot.export.lerobot import MANIFEST, _remove_partial
+
+    src = export_space / "data" / "Sawyer_osc.hdf5"
+    partial = export_space / "ds.partial"
+    (partial / "meta").mkdir(parents=True)
+    (partial / MANIFEST).write_text(json.dumps({"writer": "xrobot export", "files": []}))
+    (partial / "data").mkdir()
+    (partial / "data" / "file-000.parquet").write_bytes(b"half")
+    real_rmdir, cut = Path.rmdir, []
+
+    def killed_midway(self):  # the kill lands after the first folder went
+        if cut:
+            raise KeyboardInterrupt
+        cut.append(self)
+        return real_rmdir(self)
+
+    Path.rmdir = killed_midway
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _remove_partial(partial)
+    finally:
+        Path.rmdir = real_rmdir
+    assert (partial / MANIFEST).is_file()  # still marked ours
+    (export_space / "ds2.partial").mkdir()
+    (export_space / "ds2.partial" / f".{MANIFEST}.x1y2.tmp").write_text('{"wri')  # killed while marking it
+    for out in ("ds", "ds2"):
+        assert _run(["export", src, "--out", export_space / out, "--no-progress"], capsys)[0] == 0
+        assert not (export_space / f"{out}.partial").exists()

@@ -397,9 +397,14 @@ def _check_out(out: Path, overwrite: bool, source: Path) -> None:
         if not tmp.is_dir() or tmp.is_symlink():
             raise XRobotError(f"{str(tmp)!r}, where the export is written before it is moved to --out, exists "
                               f"and is not a directory; move it away or choose another --out")
-        if any(tmp.iterdir()) and not (tmp / MANIFEST).is_file():
+        if not (tmp / MANIFEST).is_file() and any(not _manifest_temp(p.name) for p in tmp.iterdir()):
             raise XRobotError(f"{str(tmp)!r}, where the export is written before it is moved to --out, holds "
                               f"files that xrobot export did not write; move them away or choose another --out")
+
+
+def _manifest_temp(name: str) -> bool:
+    """The temporary file of a manifest being written (:func:`xrobot.safeio.write_json`)."""
+    return name.startswith(f".{MANIFEST}.") and name.endswith(".tmp")
 
 
 def _remove_own(out: Path) -> None:
@@ -414,6 +419,23 @@ def _remove_own(out: Path) -> None:
     for d in sorted((p for p in root.rglob("*") if p.is_dir()), key=lambda p: len(p.parts), reverse=True):
         with contextlib.suppress(OSError):
             d.rmdir()  # only an empty one
+
+
+def _remove_partial(tmp: Path) -> None:
+    """Remove an export's working folder with its manifest last, so that a kill midway leaves a
+    folder still marked as an export's own (which the next export clears)."""
+    if not tmp.exists():
+        return
+    manifest = tmp / MANIFEST
+    for p in sorted(tmp.rglob("*"), key=lambda q: len(q.parts), reverse=True):
+        with contextlib.suppress(OSError):
+            if p == manifest:
+                continue
+            p.rmdir() if p.is_dir() and not p.is_symlink() else p.unlink()
+    with contextlib.suppress(OSError):
+        manifest.unlink()
+    with contextlib.suppress(OSError):
+        tmp.rmdir()
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -503,12 +525,13 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
 
         tmp = out.with_name(out.name + ".partial")
         if tmp.exists():
-            shutil.rmtree(tmp)  # empty, or an export's leftover (_check_out refused anything else)
+            _remove_partial(tmp)  # empty, or an export's leftover (_check_out refused anything else)
         try:
-            (tmp / "meta").mkdir(parents=True)
-            _write_manifest(tmp, path, complete=False)  # marks the folder ours from its first file on
+            tmp.mkdir()
+            _write_manifest(tmp, path, complete=False)  # marks the folder ours before any other file
+            (tmp / "meta").mkdir()
         except OSError as e:
-            shutil.rmtree(tmp, ignore_errors=True)
+            _remove_partial(tmp)
             raise disk_error(f"the export {str(tmp)!r}", e) from None
         writer = _VideoWriter(tmp / VIDEO_PATH.format(video_key=video_key, chunk_index=0, file_index=0),
                               fps, *video_shape) if use_video else None
@@ -592,7 +615,7 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
             if writer is not None:
                 with contextlib.suppress(Exception):
                     writer.container.close()
-            shutil.rmtree(tmp, ignore_errors=True)
+            _remove_partial(tmp)
             if isinstance(e, OSError) and not isinstance(e, XRobotError):
                 raise disk_error(f"the export {str(tmp)!r}", e) from None
             raise
@@ -620,11 +643,11 @@ def export_lerobot(demo_file: str | os.PathLike, out: str | os.PathLike, videos:
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4))
         _write_manifest(tmp, path, complete=True)
     except OSError as e:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _remove_partial(tmp)
         raise disk_error(f"the export {str(tmp)!r}", e) from None
     if out.exists() and any(out.iterdir()) and _exchange(tmp, out):
         # the new export is in place in one step; the earlier one (all ours) is now in OUT.partial
-        shutil.rmtree(tmp, ignore_errors=True)
+        _remove_partial(tmp)
         return ExportResult(out, len(episodes), data_rows, len(tasks), fps, src.robot_type,
                             [video_key] if use_video else [], notes)
     if out.exists():
