@@ -96,6 +96,8 @@ def _transfer_soak(work: Path, kills: int, rng: np.random.Generator, failures: l
         if run.path.exists() and run.read_status().get("state") == "complete":
             shutil.rmtree(run.path)
         at, code = _kill_at_random(_transfer_cmd(work, "tsoak"), full, rng)
+        if code not in (None, 0):  # refused what the last kill left (a lock, a damaged file)
+            failures.append(f"transfer kill {i}: the transfer ended with exit {code} before the kill")
         try:
             state = run.read_status().get("state", "-") if run.path.exists() else "absent"
             if run.config.exists():
@@ -150,6 +152,8 @@ def main() -> int:
             shutil.rmtree(soak)
             before, fresh = {}, fresh + 1
         at, code = _kill_at_random(_collect_cmd(soak, args.goals, args.episodes), full, rng)
+        if code not in (None, 0):
+            failures.append(f"collect kill {i}: the collection ended with exit {code} before the kill")
         files = list(soak.glob("*.hdf5")) if soak.exists() else []
         try:
             have = _demos(files[0]) if files else {}
@@ -191,6 +195,8 @@ def main() -> int:
                                       json.loads((out / "meta" / "info.json").read_text())["total_episodes"] == len(ref))
             if not ok:
                 failures.append(f"export kill {i}: {out} is neither absent nor a complete export")
+            if code not in (None, 0):  # refused what the last kill left
+                failures.append(f"export kill {i}: the export ended with exit {code} before the kill")
             print(f"export kill {i + 1}/{args.kills} at {at:.1f} s: --out {'complete' if out.exists() else 'absent'}"
                   f"{', OUT.partial left (cleared by the next export)' if out.with_name(out.name + '.partial').exists() else ''}")
         rerun = subprocess.run([sys.executable, "-m", "xrobot", "export", str(ref_file), "--out", str(out),
