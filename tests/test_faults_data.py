@@ -509,6 +509,8 @@ def runs(tmp_path_factory) -> Path:
     (broken / "config.json").write_text(json.dumps({"transfer": {}}))
     (broken / "checkpoint.pt").write_bytes(b"PK\x03\x04 truncated")
     (root / "file.txt").write_text("a file")
+    whole = _two_demo_file(root / "whole.hdf5").read_bytes()
+    (root / "UR5e_osc.hdf5").write_bytes(whole[: len(whole) // 2])  # a demo file cut short
     return root
 
 
@@ -543,6 +545,11 @@ NONSENSE = [
     (["evaluate", "{root}/cutrun"], "status.json '{root}/cutrun/status.json' is damaged (not valid JSON"),
     (["transfer", "--out", "{root}/cutrun"], "status.json '{root}/cutrun/status.json' is damaged"),
     (["outcomes", "{root}/cutrun"], "metrics.json '{root}/cutrun/metrics.json' is damaged (it is empty)"),
+    (["collect", "--robot", "UR5e", "--tasks", "0", "--episodes", "1", "--out", "{root}/UR5e_osc.hdf5"],
+     "cannot read demo file '{root}/UR5e_osc.hdf5': Unable to synchronously open file (truncated file"),
+    (["export", "{root}/UR5e_osc.hdf5", "--out", "{root}/ds"], "cannot read demo file '{root}/UR5e_osc.hdf5'"),
+    (["transfer", "--src", "Sawyer", "--tgt", "UR5e", "--data-dir", "{root}", "--out", "{root}/new"],
+     "cannot read demo file '{root}/UR5e_osc.hdf5'"),
 ]
 
 
@@ -645,3 +652,53 @@ def test_a_damaged_export_or_table_manifest_is_one_line(export_space, capsys):
     (table / TABLE_MANIFEST).write_text("[]")
     _refused([*TABLE, "--out", table, "--report-only"], capsys, export_space,
              "table manifest '" + str(table / TABLE_MANIFEST) + "' is damaged (it holds JSON a list")
+
+
+def test_an_attempt_is_committed_only_with_its_demo(tmp_path, monkeypatch):
+    """A resumed collection continues after the file's last recorded attempt: an attempt
+    committed without its demo (a kill between the two) would be skipped, and the rerun's demos
+    would differ from an uninterrupted run's (found by scripts/kill_soak.py)."""
+    monkeypatch.setattr(DemoWriter, "COMMIT_EVERY_S", 0.0)
+    monkeypatch.setattr(DemoWriter, "COMMIT_COST_FACTOR", 0.0)
+    path = tmp_path / "Sawyer_osc.hdf5"
+    w = DemoWriter(path, synthetic_header())
+    first = synthetic_episode(0, 0)
+    w.record_attempt(first)
+    w.add(first)
+    w.record_attempt(synthetic_episode(0, 1))  # the next attempt, its demo not yet written
+    with DemoFile(path) as f:  # what a kill -9 here would leave
+        assert f.demos() == ["demo_0"] and f.stats()[0].last_attempt == 0
+    w.close()
+
+
+def test_a_partial_folder_killed_while_it_was_cleared_or_marked_is_still_ours(export_space, capsys):
+    """Kills found by scripts/kill_soak.py: an export's working folder is marked before anything
+    else goes in, and cleared with its manifest last, so every state a kill leaves is recognised."""
+    from xrobot.export.lerobot import MANIFEST, _remove_partial
+
+    src = export_space / "data" / "Sawyer_osc.hdf5"
+    partial = export_space / "ds.partial"
+    (partial / "meta").mkdir(parents=True)
+    (partial / MANIFEST).write_text(json.dumps({"writer": "xrobot export", "files": []}))
+    (partial / "data").mkdir()
+    (partial / "data" / "file-000.parquet").write_bytes(b"half")
+    real_rmdir, cut = Path.rmdir, []
+
+    def killed_midway(self):  # the kill lands after the first folder went
+        if cut:
+            raise KeyboardInterrupt
+        cut.append(self)
+        return real_rmdir(self)
+
+    Path.rmdir = killed_midway
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            _remove_partial(partial)
+    finally:
+        Path.rmdir = real_rmdir
+    assert (partial / MANIFEST).is_file()  # still marked ours
+    (export_space / "ds2.partial").mkdir()
+    (export_space / "ds2.partial" / f".{MANIFEST}.x1y2.tmp").write_text('{"wri')  # killed while marking it
+    for out in ("ds", "ds2"):
+        assert _run(["export", src, "--out", export_space / out, "--no-progress"], capsys)[0] == 0
+        assert not (export_space / f"{out}.partial").exists()
