@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
+from xrobot.arm.matrix import pair_rows
 from xrobot.table.spec import Family, Protocol, Table, Variant, register_family, register_table
 
 __all__ = ["RobotFamily", "PROTOCOLS"]
@@ -27,6 +28,11 @@ PROTOCOLS = {p.name: p for p in (
                       "source episode per cell, one seed x one target task (4)",
              {"demos": 3, "align_epochs": 2, "adapt_epochs": 2, "max_steps_per_epoch": 5, "episodes": 2,
               "source_episodes": 1, "video": 0}, (0,), 1),
+    Protocol("matrix", "the robot matrix's on this machine: 20 demos per task and robot, 10 alignment and 10 "
+                       "adaptation epochs of at most 100 steps, 20 zero-shot and 10 source episodes per cell, one "
+                       "seed x one target task (4) per ordered pair",
+             {"demos": 20, "align_epochs": 10, "adapt_epochs": 10, "max_steps_per_epoch": 100, "episodes": 20,
+              "source_episodes": 10, "video": 0}, (0,), 1),
     Protocol("100-demos", "the joint-control tables' scale: 100 demos per task and robot, 25 alignment and 20 "
                           "adaptation epochs (every epoch a full pass over the data), 30 zero-shot and 20 source "
                           "episodes per cell, four seeds x three target tasks (0, 4, 8)",
@@ -61,6 +67,25 @@ class RobotFamily(Family):
     columns = (("discriminator accuracy", _last_align("disc_accuracy")),
                ("encoder gradient, lambda L_align / BC", _gradient_ratio),
                ("latent norm", _last_align("latent_norm")))
+
+    def row_label(self, row: Mapping[str, Any]) -> str:
+        """A pair row's ``"osc Panda -> IIWA"`` (:mod:`xrobot.arm.matrix`); the other tables' one row: none."""
+        from xrobot.arm.matrix import pair_label
+
+        return pair_label(row) if "src" in row and "tgt" in row else ""
+
+    def row_variants(self, row: Mapping[str, Any], variants: tuple[Variant, ...]) -> tuple[Variant, ...]:
+        """A pair row under joint control drops the shared-feature calibration: that baseline runs one
+        command on both robots, which joint control does not have."""
+        if "src" in row and row.get("controller") == "joint":
+            return tuple(v for v in variants if v.label != SHARED_FEATURE_LABEL)
+        return variants
+
+    def report_sections(self, run) -> list[tuple[str, str]]:
+        """The pair tables' matrices and heatmaps (:func:`xrobot.arm.matrix.matrix_sections`)."""
+        from xrobot.arm.matrix import matrix_sections
+
+        return matrix_sections(run.cells) if any("src" in c.row for c in run.cells) else []
 
     def targets(self, row: Mapping[str, Any], count: int) -> list[int]:
         order = (4, 0, 8) if count == 1 else TARGET_TASKS  # one target: the centre
@@ -167,6 +192,10 @@ for _table in (
            Variant("ours-s lam=0 + source target task in alignment", {"method": "ours-s", "lam": 0.0,
                                                                        "align_on_source_target": True})),
           rows=({"controller": "joint"},)),
+    Table("robots", "robot", "Any arm to any other: the default recipe's zero-shot success per ordered pair "
+          "(source down, target across; the diagonal the source's own success), beside the shared-feature "
+          "calibration under OSC; --controller osc|joint picks one matrix",
+          (Variant("default recipe", recipe="default"),), rows=pair_rows(), calibration=True),
     Table("recipes", "robot", "The recipes: the package's default against the paper's method",
           (Variant("default recipe", recipe="default"), Variant("paper recipe", recipe="paper")), calibration=True),
 ):

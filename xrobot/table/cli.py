@@ -47,6 +47,7 @@ def add_table_command(subparsers) -> None:
     p.add_argument("--targets", default=None, help="target tasks or goals, e.g. 0,4,8 (default: the protocol's)")
     p.add_argument("--settings", default=None, help="maze tables: the settings to run, e.g. O,OA,D")
     p.add_argument("--mazes", default=None, help="maze tables: the mazes to run, e.g. umaze")
+    p.add_argument("--controller", default=None, help="robot tables with a row per controller (robots): osc or joint")
     p.add_argument("--out", default=None, help="where the cells and the tables go (default runs/tables/NAME_PROTOCOL)")
     p.add_argument("--data-dir", default=None, help="demo files' directory (default: each family's)")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda (on Ray, a cuda cell asks for one GPU)")
@@ -74,6 +75,16 @@ def _cmd_table(args) -> int:
         raise XRobotError(f"--jobs must be >= 1, got {args.jobs}")
     table = get_table(args.name)
     rows = None
+    if args.controller is not None:
+        from xrobot.table.spec import get_family
+
+        family = get_family(table.family)
+        controllers = list(dict.fromkeys(r["controller"] for r in table.rows if "controller" in r))
+        if args.controller not in controllers:
+            from xrobot.errors import bad_choice
+
+            raise bad_choice(f"controller for table {table.name!r}", args.controller, controllers or ("none",))
+        rows = [family.row_label(r) for r in table.rows if r.get("controller") == args.controller]
     if args.settings or args.mazes:
         keep = lambda r: ((not args.settings or r.get("setting") in args.settings.split(","))
                           and (not args.mazes or r.get("maze") in args.mazes.split(",")))

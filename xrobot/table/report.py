@@ -163,7 +163,12 @@ def write_table(run: TableRun, argv: list[str] | None = None) -> Path:
     write_table_manifest(run)
     command = "xrobot table " + " ".join(shlex.quote(a) for a in argv) if argv is not None else ""
     text = table_markdown(run, command)
+    sections = run.family.report_sections(run)  # the family's own (the robot's pair matrices)
+    text += "".join("\n" + md + "\n" for md, _ in sections)
     write_text_atomic(run.out / "table.md", text)
     _csv(run, run.out / "cells.csv")
-    write_text_atomic(run.out / "table.html", _html(run, text))
+    page = _html(run, text)
+    if sections:
+        page = page.replace("</body>", "".join(h for _, h in sections) + "</body>", 1)
+    write_text_atomic(run.out / "table.html", page)
     return run.out / "table.md"

@@ -85,7 +85,7 @@ def plan_table(table: Table, protocol: str = "cpu", seeds: list[int] | None = No
     for row in chosen_rows:
         label = family.row_label(row)
         for target in (targets if targets is not None else family.targets(row, p.targets)):
-            for variant in variants:
+            for variant in family.row_variants(row, variants):
                 for seed in seeds:
                     options = {**p.options, **(p.row_options(row) if p.row_options else {}), "device": device,
                                "out": str(cell_dir(root, label, variant, seed, target))}

@@ -85,6 +85,14 @@ class Family:
         """The columns a table with ``calibration`` adds (the shared-feature baseline)."""
         return ()
 
+    def row_variants(self, row: Mapping[str, Any], variants: tuple[Variant, ...]) -> tuple[Variant, ...]:
+        """The variants a row runs (all of them; a family drops those a row cannot run)."""
+        return variants
+
+    def report_sections(self, run) -> list[tuple[str, str]]:
+        """Extra ``(markdown, html)`` sections of a table's outputs (the robot's pair matrices)."""
+        return []
+
     columns: tuple[tuple[str, Callable[[dict], float | None]], ...] = ()
     """Extra per-cell numbers of the family's runs (label, metrics -> value), tabulated as mean +- std."""
 
