@@ -121,3 +121,10 @@ def test_table_controller_flag_picks_its_rows_and_refuses_a_controller_the_table
     assert cli.main(["table", "robots", "--controller", "jnt", "--out", str(tmp_path / "x")]) == 2
     assert "unknown controller for table 'robots' 'jnt'; valid choices: osc, joint" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+    assert cli.main(["table", "robots", "--controller", "osc", "--pairs", "Panda:IIWA,IIWA:Panda", "--protocol",
+                     "matrix", "--out", str(tmp_path / "p")]) == 0
+    assert {(c.row_label, c.variant.label) for c in planned[1].cells} == {
+        (f"osc {a} -> {b}", v) for a, b in (("Panda", "IIWA"), ("IIWA", "Panda"))
+        for v in ("default recipe", "shared-feature BC (no alignment)")}
+    assert cli.main(["table", "robots", "--pairs", "Panda:Panda", "--out", str(tmp_path / "y")]) == 2
+    assert "unknown pair for table 'robots' 'Panda:Panda'" in capsys.readouterr().err

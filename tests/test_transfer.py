@@ -431,3 +431,29 @@ def test_a_run_made_before_an_option_existed_is_the_same_run(tiny_run, tmp_path)
     (old / "config.json").write_text(json.dumps(saved))
     same = TransferConfig(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__}, "out": str(old)}).validate()
     assert run_state(same, RobotDomain(same)) == "complete"
+
+
+def test_a_third_pair_transfers_with_its_own_layouts_and_reevaluates_from_its_checkpoint(tmp_path):
+    """Panda -> IIWA under OSC (neither robot is Sawyer or UR5e): each robot's own state layout
+    (7 joints, Panda's 2-joint gripper, IIWA's 6-joint Robotiq 140) lands in the checkpoint, the
+    loaded policy acts in each robot's sizes, and re-evaluating the run directory reproduces the run."""
+    import numpy as np
+
+    from xrobot.arm.envs.layout import StateLayout
+    from xrobot.methods import policy_from_run
+
+    cfg = TransferConfig(src="Panda", tgt="IIWA", method="ours-s", seed=1, data_dir=str(tmp_path / "data"),
+                         out=str(tmp_path / "run"), **{**TINY, "video": 0, "source_episodes": 1})
+    metrics = run_transfer(cfg)
+    policy = policy_from_run(RunDir(cfg.out).path)
+    layouts = {r: StateLayout.from_json(policy.meta["state_layouts"][r]) for r in ("Panda", "IIWA")}
+    sizes = {r: dict(zip(lay.keys, lay.sizes)) for r, lay in layouts.items()}
+    assert sizes["Panda"]["robot0_joint_pos_cos"] == sizes["IIWA"]["robot0_joint_pos_cos"] == 7
+    assert (sizes["Panda"]["robot0_gripper_qpos"], sizes["IIWA"]["robot0_gripper_qpos"]) == (2, 6)
+    assert policy.meta["domains"] == {"Panda": 0, "IIWA": 1} and policy.action_dims == [4, 4]
+    assert metrics["source_evaluation"]["robot"] == "Panda" and metrics["evaluation"]["robot"] == "IIWA"
+    for robot, domain in policy.meta["domains"].items():
+        action = policy.act(np.zeros(layouts[robot].dim, np.float32), domain=domain, task=4)
+        assert action.shape == (4,) and np.all(np.abs(action) <= 1)
+    again = evaluate_run(cfg.out, episodes=TINY["episodes"], video=0, progress=False, write=False)
+    assert [e["success"] for e in again.to_dict()["episodes"]] == [e["success"] for e in metrics["evaluation"]["episodes"]]

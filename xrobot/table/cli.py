@@ -48,6 +48,8 @@ def add_table_command(subparsers) -> None:
     p.add_argument("--settings", default=None, help="maze tables: the settings to run, e.g. O,OA,D")
     p.add_argument("--mazes", default=None, help="maze tables: the mazes to run, e.g. umaze")
     p.add_argument("--controller", default=None, help="robot tables with a row per controller (robots): osc or joint")
+    p.add_argument("--pairs", default=None, metavar="SRC:TGT,...",
+                   help="robot tables with a row per robot pair (robots): only these ordered pairs, e.g. Panda:IIWA")
     p.add_argument("--out", default=None, help="where the cells and the tables go (default runs/tables/NAME_PROTOCOL)")
     p.add_argument("--data-dir", default=None, help="demo files' directory (default: each family's)")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda (on Ray, a cuda cell asks for one GPU)")
@@ -85,6 +87,19 @@ def _cmd_table(args) -> int:
 
             raise bad_choice(f"controller for table {table.name!r}", args.controller, controllers or ("none",))
         rows = [family.row_label(r) for r in table.rows if r.get("controller") == args.controller]
+    if args.pairs is not None:
+        from xrobot.table.spec import get_family
+
+        family = get_family(table.family)
+        have = list(dict.fromkeys(f"{r['src']}:{r['tgt']}" for r in table.rows if "src" in r))
+        pairs = [p.strip() for p in args.pairs.split(",") if p.strip()]
+        for pair in pairs:
+            if pair not in have:
+                from xrobot.errors import bad_choice
+
+                raise bad_choice(f"pair for table {table.name!r}", pair, have or ("none",))
+        picked = [family.row_label(r) for r in table.rows if f"{r.get('src')}:{r.get('tgt')}" in pairs]
+        rows = picked if rows is None else [r for r in rows if r in picked]
     if args.settings or args.mazes:
         keep = lambda r: ((not args.settings or r.get("setting") in args.settings.split(","))
                           and (not args.mazes or r.get("maze") in args.mazes.split(",")))
