@@ -110,7 +110,6 @@ def test_existing_file_of_another_robot_is_refused(small_collection):
 
 @pytest.mark.parametrize("kwargs,match", [
     ({"robot": "Robby"}, "unknown robot 'Robby'; valid choices: Sawyer, UR5e"),
-    ({"robot": "Jaco"}, "cannot lift the cube with Jaco's gripper; robots it collects on: Sawyer, UR5e, Panda"),
     ({"tasks": "0,9"}, "task id 9 out of range"),
     ({"controller": "torque"}, "unknown controller 'torque'; valid choices: osc, joint"),
     ({"episodes": -1}, "--episodes must be >= 0"),
@@ -120,6 +119,16 @@ def test_bad_input(kwargs, match):
     cfg = CollectConfig(**{"robot": "UR5e", "tasks": [0], "episodes": 1, **kwargs})
     with pytest.raises(XRobotError, match=match):
         collect(cfg)
+
+
+def test_a_robot_the_expert_cannot_lift_with_is_refused(monkeypatch):
+    """No robot is one today (Jaco was until its gripper fix); the refusal stays for the next."""
+    import xrobot.arm.collect
+
+    monkeypatch.setattr(xrobot.arm.collect, "NO_EXPERT_ROBOTS", ("Jaco",))
+    with pytest.raises(XRobotError, match="cannot lift the cube with Jaco's gripper; robots it collects on: "
+                                          "Sawyer, UR5e, Panda, IIWA, Kinova3$"):
+        collect(CollectConfig(robot="Jaco", tasks=[0], episodes=1))
 
 
 def test_killed_collection_resumes(tmp_path):

@@ -6,7 +6,7 @@ import pytest
 from xrobot.arm.collect import run_episode
 from xrobot.arm.envs.lift import make_env
 from xrobot.arm.envs.spec import INIT_EEF_BOX, EnvSpec
-from xrobot.arm.envs.robots import ROBOTIQ_FINGER_DAMPING, ROBOTIQ_FINGER_KP
+from xrobot.arm.envs.robots import JACO_GRIPPER_SPEED, ROBOTIQ_FINGER_DAMPING, ROBOTIQ_FINGER_KP
 
 pytestmark = pytest.mark.sim
 
@@ -29,6 +29,20 @@ def test_ur5e_robotiq_finger_gain(fixes):
     successes = [run_episode(spec, 4, attempt, seed=0, env=env).success for attempt in range(2)]
     # at robosuite's kp=20 the fingers stall open and the cube slips out; kp=100 holds it
     assert successes == ([True, True] if fixes else [False, False])
+
+
+@pytest.mark.parametrize("fixes", [True, False])
+def test_jaco_gripper_speed(fixes):
+    """robosuite's Jaco hand moves its command 0.01 per step: the expert's 10 closing steps never
+    hold the cube. At the other grippers' 0.2 the centre task lifts (joint control: 15/15 measured)."""
+    spec = EnvSpec(robot="Jaco", controller="joint", model_fixes=fixes).validate()
+    env = make_env(spec)
+    gripper = env.robots[0].gripper["right"]
+    assert gripper.speed == (JACO_GRIPPER_SPEED if fixes else 0.01)
+    before = gripper.current_action.copy()
+    gripper.format_action(np.array([1.0]))  # one closing step
+    assert np.allclose(before - gripper.current_action, gripper.speed)  # robosuite: +1 lowers the command
+    assert run_episode(spec, 4, attempt=0, seed=0, env=env).success == fixes
 
 
 @pytest.mark.parametrize("fixes", [True, False])
@@ -86,7 +100,7 @@ def test_cube_size_is_the_same_in_every_process():
     assert len(sizes) == 1
 
 
-@pytest.mark.parametrize("robot", ["Panda", "IIWA", "Kinova3"])
+@pytest.mark.parametrize("robot", ["Panda", "IIWA", "Kinova3", "Jaco"])
 def test_other_single_arm_robots_lift(robot):
     spec = EnvSpec(robot=robot).validate()
     env = make_env(spec)

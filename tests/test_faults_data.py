@@ -319,7 +319,11 @@ def test_the_lock_file_alone_is_an_empty_run_directory(tmp_path):
     (["maze", "transfer", "--expert-noise", "2", "--out", "{root}/new", "--data-dir", "{root}/newdata"],
      "--expert-noise must be a number in [0, 1], got 2.0"),
 ])
-def test_refusals_that_used_to_write_a_run_directory_write_nothing(tmp_path, capsys, argv, needle):
+def test_refusals_that_used_to_write_a_run_directory_write_nothing(tmp_path, capsys, monkeypatch, argv, needle):
+    import xrobot.arm.transfer
+
+    # no robot lacks an expert today (Jaco did until its gripper fix): the refusal is kept for the next
+    monkeypatch.setattr(xrobot.arm.transfer, "NO_EXPERT_ROBOTS", ("Jaco",))
     (tmp_path / "notes.txt").write_text("someone's")
     _refused([a.replace("{root}", str(tmp_path)) for a in argv], capsys, tmp_path, needle)
 

@@ -30,7 +30,7 @@ def test_pair_rows_are_every_ordered_pair_of_different_robots_per_controller():
     assert {(r["src"], r["tgt"]) for r in rows if r["controller"] == "joint"} == {
         ("A", "B"), ("A", "C"), ("B", "A"), ("B", "C"), ("C", "A"), ("C", "B")}
     assert len({pair_label(r) for r in rows}) == len(rows)
-    assert "Jaco" not in MATRIX_ROBOTS or not any(r["src"] == "Jaco" for r in pair_rows())
+    assert MATRIX_ROBOTS == ("Sawyer", "UR5e", "Panda", "IIWA", "Jaco", "Kinova3") and len(pair_rows()) == 2 * 30
 
 
 def test_matrix_is_zero_shot_off_the_diagonal_and_the_sources_own_rate_on_it():

@@ -13,6 +13,7 @@ state as a reset does.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import asdict
 
@@ -24,8 +25,8 @@ from robosuite.utils.placement_samplers import UniformRandomSampler
 from xrobot.arm.envs.control_loop import Substeps
 from xrobot.arm.envs.layout import StateLayout
 from xrobot.arm.envs.physics import instability_count
-from xrobot.arm.envs.robots import (ROBOTIQ_FINGER_ACTUATORS, ROBOTIQ_FINGER_DAMPING, ROBOTIQ_FINGER_KP,
-                                    SAWYER_EXCLUDED_CONTACTS)
+from xrobot.arm.envs.robots import (JACO_GRIPPER_SPEED, ROBOTIQ_FINGER_ACTUATORS, ROBOTIQ_FINGER_DAMPING,
+                                    ROBOTIQ_FINGER_KP, SAWYER_EXCLUDED_CONTACTS)
 from xrobot.arm.envs.spec import CUBE_ESCAPE_RADIUS, EEF_SITE, INIT_EEF_BOX, EnvSpec, env_args, robosuite_kwargs
 from xrobot.arm.envs.tasks import block_xy, check_task
 
@@ -78,6 +79,8 @@ class XLift(Lift):  # robosuite registers it by name when the class is defined
             for joint in self.model.worldbody.iter("joint"):
                 if joint.get("name") in finger_joints:
                     joint.set("damping", str(ROBOTIQ_FINGER_DAMPING))
+        if type(gripper).__name__ == "JacoThreeFingerGripper":  # (not a subclass: the dexterous one differs)
+            gripper.__class__ = _jaco_gripper_class()  # its command moves JACO_GRIPPER_SPEED per step
         if robot.name == "Sawyer":
             prefix = robot.robot_model.naming_prefix
             for b1, b2 in SAWYER_EXCLUDED_CONTACTS:
@@ -222,6 +225,20 @@ class XLift(Lift):  # robosuite registers it by name when the class is defined
         self.sim.set_state_from_flattened(state)
         self.sim.forward()
         return self._get_observations(force_update=True)
+
+
+@functools.lru_cache(maxsize=None)
+def _jaco_gripper_class():
+    """robosuite's ``JacoThreeFingerGripper`` with its command moving :data:`JACO_GRIPPER_SPEED`
+    per control step (robosuite 1.5.2: 0.01; see :mod:`xrobot.arm.envs.robots`)."""
+    from robosuite.models.grippers import JacoThreeFingerGripper
+
+    class JacoThreeFingerGripperFixed(JacoThreeFingerGripper):
+        @property
+        def speed(self):
+            return JACO_GRIPPER_SPEED
+
+    return JacoThreeFingerGripperFixed
 
 
 def register():

@@ -8,17 +8,17 @@ from __future__ import annotations
 
 from xrobot.errors import bad_choice
 
-__all__ = ["SUPPORTED_ROBOTS", "NO_EXPERT_ROBOTS", "CONTROLLERS", "MODEL_VERSION", "check_robot", "check_controller"]
+__all__ = ["SUPPORTED_ROBOTS", "NO_EXPERT_ROBOTS", "CONTROLLERS", "MODEL_VERSION", "JACO_GRIPPER_SPEED",
+           "check_robot", "check_controller"]
 
 # Single-arm, fixed-base robots that robosuite 1.5.2 ships. Baxter and GR1 are bimanual, PandaOmron
 # and Tiago are mobile, PandaDex* carry dexterous hands and XArm7 has no default gripper that
 # closes on the cube with the GRIP controller: Lift's one-arm, one-gripper setting does not fit them.
 SUPPORTED_ROBOTS = ("Sawyer", "UR5e", "Panda", "IIWA", "Jaco", "Kinova3")
 
-# Robots whose gripper the scripted expert cannot lift the cube with: Jaco's three-finger hand
-# closes around the 4 cm cube without holding it (0/3 lifts measured at tasks 0, 4, 8; Panda,
-# IIWA and Kinova3 lifted 3/3). Their envs work; collecting demonstrations on them is refused.
-NO_EXPERT_ROBOTS = ("Jaco",)
+# Robots whose gripper the scripted expert cannot lift the cube with; their envs work, collecting
+# demonstrations on them is refused. None since the Jaco gripper fix (JACO_GRIPPER_SPEED).
+NO_EXPERT_ROBOTS: tuple[str, ...] = ()
 
 # Arm controllers. ``osc``: robosuite OSC_POSITION, action = [dx, dy, dz, gripper] in [-1, 1], the
 # paper's action space, identical for every robot. ``joint``: JOINT_POSITION deltas, action =
@@ -38,6 +38,15 @@ ROBOTIQ_FINGER_ACTUATORS = ("finger_1", "finger_2")
 # six finger joints removes it (UR5e expert 180/180 in joint and in OSC mode, fully open). An
 # armature of 1e-3 instead would make every grasp slip.
 ROBOTIQ_FINGER_DAMPING = 0.1
+
+# robosuite 1.5.2's JacoThreeFingerGripper moves its command by 0.01 per control step (every other
+# gripper: 0.2), so the fingers need ~100 steps (5 s) to close: the scripted expert's 10 closing
+# steps moved them 5 % of their range and the cube was never held (0/15 OSC, 0/15 joint, tasks 0, 4,
+# 8). At 0.2, as the other grippers, the expert lifts it (15/15 joint; OSC 12/15, the misses at
+# the corner task 0, where the cube slips between the passive distal phalanges as the fast OSC
+# lift starts). Not a simulation-model change that any demo file could hold: Jaco demos were
+# refused before this fix, so MODEL_VERSION stays.
+JACO_GRIPPER_SPEED = 0.2
 
 # Sawyer's link0 collision sphere (body right_l0) touches the base cylinder (right_arm_base_link) at
 # the home pose: the contact's friction locks joint j0, so grasps come slowly and tilted. The two
