@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ExpertParams", "LiftExpert", "PHASES"]
+__all__ = ["ExpertParams", "LiftExpert", "PHASES", "ROBOT_PARAMS"]
 
 PHASES = ("approach", "descend", "grasp", "lift", "hold")
 OPEN, CLOSE = -1.0, 1.0
@@ -64,12 +64,18 @@ class ExpertParams:
     gripper action is 0 (hold) while the gripper rests at this level."""
 
 
+#: Per robot, the :class:`ExpertParams` that differ from the defaults. Jaco under OSC: at gain 10 the
+#: cube slips out of its three-finger hand as the lift starts at the corner tasks (task 0: 2/5 lifts);
+#: at gain 5 (half the speed) it holds (tasks 0, 1, 3: 15/15 measured). Joint control ignores the gain.
+ROBOT_PARAMS: dict[str, dict] = {"Jaco": {"gain": 5.0}}
+
+
 class LiftExpert:
     """A finite-state scripted expert for one episode at a time (call :meth:`reset` first)."""
 
     def __init__(self, env, params: ExpertParams | None = None):
         self.env = env
-        self.p = params or ExpertParams()
+        self.p = params or ExpertParams(**ROBOT_PARAMS.get(env._xrobot_spec.robot, {}))
         self.controller = env._xrobot_spec.controller
         self._ik = None
         self._open_level = None
