@@ -43,9 +43,10 @@ ROBOTIQ_FINGER_DAMPING = 0.1
 # gripper: 0.2), so the fingers need ~100 steps (5 s) to close: the scripted expert's 10 closing
 # steps moved them 5 % of their range and the cube was never held (0/15 OSC, 0/15 joint, tasks 0, 4,
 # 8). At 0.2, as the other grippers, the expert lifts it (15/15 joint; OSC 12/15, the misses at
-# the corner task 0, where the cube slips between the passive distal phalanges as the fast OSC
-# lift starts). Not a simulation-model change that any demo file could hold: Jaco demos were
-# refused before this fix, so MODEL_VERSION stays.
+# the corner task 0, where the cube slips out of the three fingers as the fast OSC lift starts;
+# at half the OSC gain, xrobot.arm.experts.ROBOT_PARAMS, 45/45 over tasks 0-8). Not a simulation-
+# model change that any demo file could hold: Jaco demos were refused before this fix, so
+# MODEL_VERSION stays.
 JACO_GRIPPER_SPEED = 0.2
 
 # Sawyer's link0 collision sphere (body right_l0) touches the base cylinder (right_arm_base_link) at
