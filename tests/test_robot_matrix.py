@@ -128,3 +128,13 @@ def test_table_controller_flag_picks_its_rows_and_refuses_a_controller_the_table
         for v in ("default recipe", "shared-feature BC (no alignment)")}
     assert cli.main(["table", "robots", "--pairs", "Panda:Panda", "--out", str(tmp_path / "y")]) == 2
     assert "unknown pair for table 'robots' 'Panda:Panda'" in capsys.readouterr().err
+
+
+def test_every_ordered_pair_of_the_six_arms_is_a_valid_transfer_under_both_controllers():
+    from xrobot.arm.envs.robots import CONTROLLERS, SUPPORTED_ROBOTS
+    from xrobot.arm.transfer import TransferConfig
+
+    for row in pair_rows(SUPPORTED_ROBOTS, CONTROLLERS):
+        cfg = TransferConfig.from_recipe("default", **row).validate()
+        assert (cfg.src, cfg.tgt, cfg.controller) == (row["src"], row["tgt"], row["controller"])
+        assert cfg.out.startswith(f"runs/{row['src']}-{row['tgt']}_default_task4")
