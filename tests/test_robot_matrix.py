@@ -115,6 +115,10 @@ def test_table_controller_flag_picks_its_rows_and_refuses_a_controller_the_table
     assert cli.main(["table", "robots", "--controller", "joint", "--protocol", "matrix",
                      "--out", str(tmp_path / "j")]) == 0
     assert {c.config.controller for c in planned[0].cells} == {"joint"}
+    monkeypatch.chdir(tmp_path)  # without --out: one directory per controller's matrix
+    assert cli.main(["table", "robots", "--controller", "joint", "--protocol", "matrix"]) == 0
+    assert planned[-1].out.as_posix() == "runs/tables/robots-joint_matrix"
+    planned.pop()
     md = (tmp_path / "j" / "table.md").read_text()
     assert "joint Panda -> IIWA" in md and "osc Panda -> IIWA" not in md
     assert f"0 of {len(MATRIX_ROBOTS) * (len(MATRIX_ROBOTS) - 1)} pairs finished" in md

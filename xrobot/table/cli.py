@@ -50,7 +50,8 @@ def add_table_command(subparsers) -> None:
     p.add_argument("--controller", default=None, help="robot tables with a row per controller (robots): osc or joint")
     p.add_argument("--pairs", default=None, metavar="SRC:TGT,...",
                    help="robot tables with a row per robot pair (robots): only these ordered pairs, e.g. Panda:IIWA")
-    p.add_argument("--out", default=None, help="where the cells and the tables go (default runs/tables/NAME_PROTOCOL)")
+    p.add_argument("--out", default=None, help="where the cells and the tables go (default runs/tables/NAME_PROTOCOL, "
+                                               "with --controller runs/tables/NAME-CONTROLLER_PROTOCOL)")
     p.add_argument("--data-dir", default=None, help="demo files' directory (default: each family's)")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda (on Ray, a cuda cell asks for one GPU)")
     p.add_argument("--backend", default="local", help="local (processes on this machine) or ray")
@@ -110,8 +111,13 @@ def _cmd_table(args) -> int:
         if not rows:
             raise XRobotError(f"--settings {args.settings} --mazes {args.mazes}: no row of table {table.name!r}; "
                               f"its rows: {', '.join(family.row_label(r) for r in table.rows)}")
+    out = args.out
+    if out is None and args.controller is not None:  # one table directory per controller's matrix
+        from pathlib import Path
+
+        out = Path("runs") / "tables" / f"{table.name}-{args.controller}_{args.protocol}"
     run = plan_table(table, args.protocol, _ints("--seeds", args.seeds), _ints("--targets", args.targets),
-                     args.out, args.device, args.data_dir, rows)
+                     out, args.device, args.data_dir, rows)
     try:
         run_table(run, args.backend, args.jobs, args.address, args.report_only,
                   None if args.variants is None else [v.strip() for v in args.variants.split(",")])
