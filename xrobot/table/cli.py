@@ -47,7 +47,11 @@ def add_table_command(subparsers) -> None:
     p.add_argument("--targets", default=None, help="target tasks or goals, e.g. 0,4,8 (default: the protocol's)")
     p.add_argument("--settings", default=None, help="maze tables: the settings to run, e.g. O,OA,D")
     p.add_argument("--mazes", default=None, help="maze tables: the mazes to run, e.g. umaze")
-    p.add_argument("--out", default=None, help="where the cells and the tables go (default runs/tables/NAME_PROTOCOL)")
+    p.add_argument("--controller", default=None, help="robot tables with a row per controller (robots): osc or joint")
+    p.add_argument("--pairs", default=None, metavar="SRC:TGT,...",
+                   help="robot tables with a row per robot pair (robots): only these ordered pairs, e.g. Panda:IIWA")
+    p.add_argument("--out", default=None, help="where the cells and the tables go (default runs/tables/NAME_PROTOCOL, "
+                                               "with --controller runs/tables/NAME-CONTROLLER_PROTOCOL)")
     p.add_argument("--data-dir", default=None, help="demo files' directory (default: each family's)")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda (on Ray, a cuda cell asks for one GPU)")
     p.add_argument("--backend", default="local", help="local (processes on this machine) or ray")
@@ -74,6 +78,29 @@ def _cmd_table(args) -> int:
         raise XRobotError(f"--jobs must be >= 1, got {args.jobs}")
     table = get_table(args.name)
     rows = None
+    if args.controller is not None:
+        from xrobot.table.spec import get_family
+
+        family = get_family(table.family)
+        controllers = list(dict.fromkeys(r["controller"] for r in table.rows if "controller" in r))
+        if args.controller not in controllers:
+            from xrobot.errors import bad_choice
+
+            raise bad_choice(f"controller for table {table.name!r}", args.controller, controllers or ("none",))
+        rows = [family.row_label(r) for r in table.rows if r.get("controller") == args.controller]
+    if args.pairs is not None:
+        from xrobot.table.spec import get_family
+
+        family = get_family(table.family)
+        have = list(dict.fromkeys(f"{r['src']}:{r['tgt']}" for r in table.rows if "src" in r))
+        pairs = [p.strip() for p in args.pairs.split(",") if p.strip()]
+        for pair in pairs:
+            if pair not in have:
+                from xrobot.errors import bad_choice
+
+                raise bad_choice(f"pair for table {table.name!r}", pair, have or ("none",))
+        picked = [family.row_label(r) for r in table.rows if f"{r.get('src')}:{r.get('tgt')}" in pairs]
+        rows = picked if rows is None else [r for r in rows if r in picked]
     if args.settings or args.mazes:
         keep = lambda r: ((not args.settings or r.get("setting") in args.settings.split(","))
                           and (not args.mazes or r.get("maze") in args.mazes.split(",")))
@@ -84,8 +111,13 @@ def _cmd_table(args) -> int:
         if not rows:
             raise XRobotError(f"--settings {args.settings} --mazes {args.mazes}: no row of table {table.name!r}; "
                               f"its rows: {', '.join(family.row_label(r) for r in table.rows)}")
+    out = args.out
+    if out is None and args.controller is not None:  # one table directory per controller's matrix
+        from pathlib import Path
+
+        out = Path("runs") / "tables" / f"{table.name}-{args.controller}_{args.protocol}"
     run = plan_table(table, args.protocol, _ints("--seeds", args.seeds), _ints("--targets", args.targets),
-                     args.out, args.device, args.data_dir, rows)
+                     out, args.device, args.data_dir, rows)
     try:
         run_table(run, args.backend, args.jobs, args.address, args.report_only,
                   None if args.variants is None else [v.strip() for v in args.variants.split(",")])
