@@ -13,13 +13,13 @@ state as a reset does.
 
 from __future__ import annotations
 
-import functools
 import json
 from dataclasses import asdict
 
 import mujoco
 import numpy as np
 from robosuite.environments.manipulation.lift import Lift
+from robosuite.models.grippers import JacoThreeFingerGripper
 from robosuite.utils.placement_samplers import UniformRandomSampler
 
 from xrobot.arm.envs.control_loop import Substeps
@@ -87,7 +87,7 @@ class XLift(Lift):  # robosuite registers it by name when the class is defined
                 if joint.get("name") in finger_joints:
                     joint.set("damping", str(ROBOTIQ_FINGER_DAMPING))
         if type(gripper).__name__ == "JacoThreeFingerGripper":  # (not a subclass: the dexterous one differs)
-            gripper.__class__ = _jaco_gripper_class()  # its command moves JACO_GRIPPER_SPEED per step
+            gripper.__class__ = JacoThreeFingerGripperFixed  # its command moves JACO_GRIPPER_SPEED per step
         if robot.name == "Sawyer":
             prefix = robot.robot_model.naming_prefix
             for b1, b2 in SAWYER_EXCLUDED_CONTACTS:
@@ -249,18 +249,13 @@ class XLift(Lift):  # robosuite registers it by name when the class is defined
         return self._get_observations(force_update=True)
 
 
-@functools.lru_cache(maxsize=None)
-def _jaco_gripper_class():
+class JacoThreeFingerGripperFixed(JacoThreeFingerGripper):
     """robosuite's ``JacoThreeFingerGripper`` with its command moving :data:`JACO_GRIPPER_SPEED`
     per control step (robosuite 1.5.2: 0.01; see :mod:`xrobot.arm.envs.robots`)."""
-    from robosuite.models.grippers import JacoThreeFingerGripper
 
-    class JacoThreeFingerGripperFixed(JacoThreeFingerGripper):
-        @property
-        def speed(self):
-            return JACO_GRIPPER_SPEED
-
-    return JacoThreeFingerGripperFixed
+    @property
+    def speed(self):
+        return JACO_GRIPPER_SPEED
 
 
 def register():
