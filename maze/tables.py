@@ -160,13 +160,11 @@ def _method_options(options: Mapping[str, Any], method: str) -> dict[str, Any]:
     """A protocol's options less the method-dependent ones ``method`` does not take (the cpu
     protocol's epochs are not CCA's, its environment steps not the method's): one protocol for
     every column, each method reading its own budget from it."""
-    from maze.transfer import MazeDomain
-    from xrobot.methods import get_method
-    from xrobot.methods.base import METHOD_RUN_OPTIONS
-    from xrobot.pipeline.options import TRAINING_OPTIONS
+    from maze.transfer import MazeTransferConfig
+    from xrobot.methods import get_method, governed_options
 
-    governed = (set(TRAINING_OPTIONS) | set(METHOD_RUN_OPTIONS) | set(MazeDomain.method_options)) - {"method"}
-    accepts = get_method(method).accepts
+    governed = governed_options(MazeTransferConfig)
+    accepts = get_method(method).accepts(MazeTransferConfig)
     return {k: v for k, v in options.items() if k not in governed or k in accepts}
 
 
