@@ -50,11 +50,6 @@ class IfOConfig(RLOptions):
     device: str = "auto"
     """Where the translation model trains (RL runs on the CPU)."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if isinstance(self.hidden, list):
-            self.hidden = tuple(self.hidden)
-
     def validate(self) -> "IfOConfig":
         from xrobot.core.sampling import check_epoch_bounds
 

@@ -1,30 +1,13 @@
-"""IfO (the paper's App. C.4: Gupta et al. 2017 / Liu et al. 2018's context translation) as a
-registered method, ``--method ifo``.
-
-    align   random same-task demo pairs, one per domain, matched by DTW; encoders f, g and decoders
-            trained on the matched states (shared feature, translation, reconstruction)
-    adapt   DDPG in the target domain on the target task, reward
-            ``-mean_tau ||g(s_y^t) - f(s_x,tau^t)||^2`` over the source's target-task demos
-
-DTW compares the two demos' (normalised) states directly where the domains' states have one size
-(Maze2D, Maze-D); on Maze-MR (point vs ant) it compares each state's first two normalised
-components, its x-y position (our choice: the paper does not say what its DTW compared there).
-On Maze2D the target's axes are swapped (and negated on OA), so DTW on the states themselves pairs
-them by how their components evolve over time rather than by what they mean: the paper's literal
-protocol, whose IfO alignment is its worst (Table 1: MSE 3.6-4.7). Gupta et al.'s refinement
-(DTW again in the learnt feature space) is not in the paper's description and not done here.
-Not zero-shot: the adaptation interacts with the target domain (``--env-steps``; paper 200k).
-"""
+"""``--method ifo``: IfO registered as a method (what it does: :mod:`xrobot.methods.ifo`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from xrobot.methods.registry import register_method
-from xrobot.methods.base import budget_overrides
 from xrobot.methods.ifo.configuration_ifo import IfOConfig
 from xrobot.methods.ifo.modeling_ifo import IFO_KIND, IfOModel, LoadedIfO
-from xrobot.methods.rl.method_rl import RLBaselineMethod, encoder_fn, episodes
+from xrobot.methods.rl.method_rl import RLBaselineMethod, learned_map_budget, encoder_fn, episodes
 
 __all__ = ["IfOMethod", "IfOConfig", "IfOModel", "LoadedIfO", "IFO_KIND"]
 
@@ -38,14 +21,7 @@ class IfOMethod(RLBaselineMethod):
 
     def config_options(self, cfg, domain) -> dict:
         """The run's budget options apply to the translation model (RL keeps App. C.4's DDPG)."""
-        budget = budget_overrides(cfg)
-        out = {k: budget[k] for k in ("lr", "batch_size") if k in budget}
-        if cfg.align_epochs is not None:
-            out["epochs"] = cfg.align_epochs
-        if cfg.width is not None:
-            out["hidden"] = (cfg.width, cfg.width)
-        out.update(max_steps_per_epoch=cfg.max_steps_per_epoch, min_steps_per_epoch=cfg.min_steps_per_epoch)
-        return out
+        return learned_map_budget(cfg, ("lr", "batch_size"))
 
     def align(self, training, model) -> dict:
         from xrobot.methods.ifo.training_ifo import matched_states, train_translation

@@ -45,8 +45,10 @@ class RLOptions:
     """Last finished episodes over which a curve point's success rate and return are averaged."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.actor_hidden, list):  # JSON round trip
-            self.actor_hidden = tuple(self.actor_hidden)
+        # tuples of layer sizes come back from JSON as lists
+        for name in ("actor_hidden", "hidden"):
+            if isinstance(getattr(self, name, None), list):
+                setattr(self, name, tuple(getattr(self, name)))
 
     def validate_rl(self) -> None:
         """Raise :class:`XRobotError` naming the first bad RL field."""

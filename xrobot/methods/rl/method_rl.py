@@ -148,3 +148,20 @@ def _dims(data) -> tuple[list[int], list[int]]:
 def config_dict(cfg) -> dict:
     """Plain JSON-able dict of a config dataclass (tuples as lists)."""
     return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(cfg).items()}
+
+
+def learned_map_budget(cfg, keys: tuple[str, ...] = ("lr",)) -> dict:
+    """The run's budget options as the options of a method's learned map (IfO's translation model,
+    XIRL's embedding): ``keys`` of the explicit budget (learning rate, batch size), the alignment
+    epochs as its epochs, the width as both hidden layers, and the steps per epoch; the RL keeps
+    its own (App. C.4)."""
+    from xrobot.methods.base import budget_overrides
+
+    budget = budget_overrides(cfg)
+    out = {k: budget[k] for k in keys if k in budget}
+    if cfg.align_epochs is not None:
+        out["epochs"] = cfg.align_epochs
+    if cfg.width is not None:
+        out["hidden"] = (cfg.width, cfg.width)
+    out.update(max_steps_per_epoch=cfg.max_steps_per_epoch, min_steps_per_epoch=cfg.min_steps_per_epoch)
+    return out

@@ -55,11 +55,6 @@ class XIRLConfig(RLOptions):
     device: str = "auto"
     """Where the embedding trains (RL runs on the CPU)."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if isinstance(self.hidden, list):
-            self.hidden = tuple(self.hidden)
-
     def validate(self) -> "XIRLConfig":
         from xrobot.core.sampling import check_epoch_bounds
 

@@ -1,21 +1,10 @@
-"""XIRL (Zakka et al. 2022; the paper's App. B.5 / C.4) as a registered method, ``--method xirl``.
-
-    align   an embedding phi of both domains' states trained with TCC (cycle-back classification)
-            on pairs of same-task proxy demos, one from each domain
-    adapt   SAC in the target domain on the target task (App. C.4: 800k steps, lr 3e-4), reward
-            ``-||phi(s) - goal|| / kappa``, the goal the mean embedding of the source's target-task
-            demos' last states
-
-Maze2D-O only, as in the paper: XIRL aligns states only, so Maze2D-OA is the same problem for it.
-Not zero-shot: the adaptation interacts with the target domain (``--env-steps``).
-"""
+"""``--method xirl``: XIRL registered as a method (what it does: :mod:`xrobot.methods.xirl`)."""
 
 from __future__ import annotations
 
 from xrobot.errors import XRobotError
 from xrobot.methods.registry import register_method
-from xrobot.methods.base import budget_overrides
-from xrobot.methods.rl.method_rl import RLBaselineMethod, encoder_fn, episodes
+from xrobot.methods.rl.method_rl import RLBaselineMethod, learned_map_budget, encoder_fn, episodes
 from xrobot.methods.xirl.configuration_xirl import XIRLConfig
 from xrobot.methods.xirl.modeling_xirl import XIRL_KIND, LoadedXIRL, XIRLModel, tcc_loss
 
@@ -38,14 +27,7 @@ class XIRLMethod(RLBaselineMethod):
 
     def config_options(self, cfg, domain) -> dict:
         """The run's budget options apply to the TCC embedding (RL keeps App. C.4's SAC)."""
-        budget = budget_overrides(cfg)
-        out = {"lr": budget["lr"]} if "lr" in budget else {}
-        if cfg.align_epochs is not None:
-            out["epochs"] = cfg.align_epochs
-        if cfg.width is not None:
-            out["hidden"] = (cfg.width, cfg.width)
-        out.update(max_steps_per_epoch=cfg.max_steps_per_epoch, min_steps_per_epoch=cfg.min_steps_per_epoch)
-        return out
+        return learned_map_budget(cfg, ("lr",))
 
     def align(self, training, model) -> dict:
         from xrobot.methods.xirl.training_xirl import train_tcc
