@@ -13,7 +13,7 @@ from torch import nn
 
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["seed_everything", "resolve_device", "torch_threads", "frozen"]
+__all__ = ["seed_everything", "resolve_device", "torch_threads", "frozen", "record_epoch"]
 
 
 def seed_everything(seed: int) -> None:
@@ -78,3 +78,12 @@ def frozen(*modules: nn.Module) -> Iterator[None]:
     finally:
         for p, flag in zip(params, before):
             p.requires_grad_(flag)
+
+
+def record_epoch(history: dict[str, list], row: dict, progress=None) -> None:
+    """Append an epoch's ``row`` (metric -> value) to a training ``history`` (metric -> per-epoch
+    list) and hand it to ``progress`` (the pipeline's per-epoch callback), if given."""
+    for key, value in row.items():
+        history.setdefault(key, []).append(value)
+    if progress is not None:
+        progress(row)

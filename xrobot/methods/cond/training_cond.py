@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from xrobot.core.runtime import record_epoch
 from xrobot.errors import XRobotError
 
 __all__ = ["train_cond", "pad_batch", "COND_STATE_FILE"]
@@ -93,8 +94,7 @@ def train_cond(model, demos: list[tuple[np.ndarray, np.ndarray, int]],
             total += float(loss.detach())
         row = {"bc_loss": total / steps, "epoch": epoch, "epochs": cfg.epochs, "steps": steps,
                "wall_s": time.perf_counter() - start}
-        for key, value in row.items():
-            history.setdefault(key, []).append(value)
+        record_epoch(history, row)
         if state_file is not None:
             tmp = state_file.with_name(state_file.name + ".tmp")
             torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "history": history,

@@ -8,6 +8,7 @@ import time
 import numpy as np
 import torch
 
+from xrobot.core.runtime import record_epoch
 from xrobot.errors import XRobotError
 
 __all__ = ["dtw_pairs", "matched_states", "train_translation"]
@@ -77,9 +78,6 @@ def train_translation(model, x: np.ndarray, y: np.ndarray, cfg, progress=None) -
             sums = values if sums is None else sums + values
         row = dict(zip(("loss", *weights), (sums / steps).tolist()))
         row.update(epoch=epoch, epochs=cfg.epochs, steps=steps, wall_s=time.perf_counter() - start)
-        for k, v in row.items():
-            history.setdefault(k, []).append(v)
-        if progress is not None:
-            progress(row)
+        record_epoch(history, row, progress)
     model.eval()
     return history

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import torch
 
+from xrobot.core.runtime import record_epoch
 from xrobot.errors import XRobotError
 from xrobot.methods.xirl.modeling_xirl import tcc_loss
 
@@ -54,10 +55,7 @@ def train_tcc(model, src: list[tuple[np.ndarray, int]], tgt: list[tuple[np.ndarr
             total += float(loss.detach())
         row = {"tcc_loss": total / steps, "epoch": epoch, "epochs": cfg.epochs, "steps": steps,
                "wall_s": time.perf_counter() - start}
-        for key, value in row.items():
-            history.setdefault(key, []).append(value)
-        if progress is not None:
-            progress(row)
+        record_epoch(history, row, progress)
     model.eval()
     return history
 
