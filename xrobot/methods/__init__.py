@@ -25,6 +25,10 @@ __all__ = ["Method", "Trained", "register_method", "get_method", "method_names",
            "policy_from_run", "checkpoint_kind"]
 
 _REGISTRY: dict[str, Method] = {}
+#: The built-in methods' modules, in the order their names are listed.
+_BUILTIN_MODULES = ("xrobot.methods.latent", "xrobot.methods.gama", "xrobot.methods.shared_features",
+                    "xrobot.methods.cca", "xrobot.methods.cond", "xrobot.methods.ifo", "xrobot.methods.xirl")
+_builtin_loaded = False
 
 
 def register_method(method: Method) -> Method:
@@ -33,7 +37,19 @@ def register_method(method: Method) -> Method:
         if name in _REGISTRY:
             raise ValueError(f"method {name!r} is registered twice")
         _REGISTRY[name] = method
+    _reorder()
     return method
+
+
+def _reorder() -> None:
+    """The built-in methods first, in :data:`_BUILTIN_MODULES`' order, whichever module was
+    imported first (importing ``xrobot.methods.cca`` directly registers CCA before the others);
+    other methods after them, in registration order."""
+    rank = {m: i for i, m in enumerate(_BUILTIN_MODULES)}
+    items = list(_REGISTRY.items())
+    items.sort(key=lambda kv: rank.get(type(kv[1]).__module__, len(rank)))  # stable: names keep their order
+    _REGISTRY.clear()
+    _REGISTRY.update(items)
 
 
 def method_names() -> tuple[str, ...]:
@@ -96,9 +112,10 @@ def policy_from_run(run_dir: str | Path, device: str = "cpu"):
 
 def _load_builtin() -> None:
     """Register the built-in methods on first use (their modules import torch)."""
-    if not _REGISTRY:
-        # each registers itself; in this order: the paper's method, then its baselines
-        import xrobot.methods.latent  # noqa: F401
-        import xrobot.methods.gama  # noqa: F401
-        import xrobot.methods.shared_features  # noqa: F401
-        from xrobot.methods import cca, cond, ifo, xirl  # noqa: F401  (the paper's other baselines)
+    global _builtin_loaded
+    if not _builtin_loaded:  # (not "registry empty": a method module imported directly registers itself first)
+        _builtin_loaded = True
+        import importlib
+
+        for module in _BUILTIN_MODULES:  # each registers itself: the paper's method, then its baselines
+            importlib.import_module(module)
