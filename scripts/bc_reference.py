@@ -144,7 +144,17 @@ def joint_positions(states, n_joints):
     return np.arctan2(states[..., n_joints:2 * n_joints], states[..., :n_joints])
 
 
-def plain_bc(model, data, steps: int, batch_size: int, lr: float, seed: int) -> dict:
+def small_action_weights(actions, floor: float):
+    """Per-sample loss weights ``1 / max(max_j |a_arm_j|, floor)``, scaled to mean 1: the joint
+    expert saturates (max |a| = 1) on most steps and moves in small corrections only near its
+    waypoints, where a mean squared error of the network's size hides the correction."""
+    import numpy as np
+
+    w = 1.0 / np.maximum(np.abs(actions[:, :-1]).max(1), floor)
+    return (w / w.mean()).astype(np.float32)
+
+
+def plain_bc(model, data, steps: int, batch_size: int, lr: float, seed: int, weights=None) -> dict:
     """Behavioural cloning alone: the loss and optimiser of ``xrobot.align.align`` at lambda = 0
     (mean squared error, fused Adam, batches drawn without replacement pass after pass), without
     the discriminator it trains beside (which at lambda = 0 never reaches the model): the same
@@ -159,13 +169,17 @@ def plain_bc(model, data, steps: int, batch_size: int, lr: float, seed: int) -> 
     seed_everything(seed)
     stream = IndexStream(len(data), batch_size, np.random.default_rng(seed))
     s, act, k = (torch.from_numpy(x) for x in (data.states, data.actions, data.tasks))
+    w = None if weights is None else torch.from_numpy(weights)
     params = [p for name in ("encoder", "policy", "decoder") for p in model.component(name).parameters()]
     opt = torch.optim.Adam(params, lr=lr, fused=True)
     model.train()
     losses = []
     for _ in range(steps):
         i = torch.from_numpy(stream.next())
-        loss = bc_loss(model(s[i], 0, k[i]), act[i])
+        if w is None:
+            loss = bc_loss(model(s[i], 0, k[i]), act[i])
+        else:
+            loss = (w[i, None] * (model(s[i], 0, k[i]) - act[i]).square()).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -211,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
                    "(default: the preset's, 3,5,3)")
     p.add_argument("--fast", action="store_true", help="train with plain_bc (BC alone, no discriminator "
                    "beside it; the same objective at lambda 0, with less work per step)")
+    p.add_argument("--small-action-weight", type=float, default=None, metavar="FLOOR",
+                   help="with --fast: weight each sample's loss by 1 / max(max |arm action|, FLOOR)")
     p.add_argument("--horizon", type=int, default=None, help="evaluation step limit (default: the controller's)")
     a = p.parse_args(argv)
     extra_obs = [e for e in a.extra_obs.split(",") if e]
@@ -221,6 +237,10 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     if a.chunk < 1:
         print(f"bc_reference.py: error: --chunk must be >= 1, got {a.chunk}", file=sys.stderr)
+        return 2
+    if a.small_action_weight is not None and not (a.fast and a.small_action_weight > 0 and a.actions == "delta"):
+        print("bc_reference.py: error: --small-action-weight needs --fast, a FLOOR > 0 and delta actions",
+              file=sys.stderr)
         return 2
     probing = bool(extra_obs or a.balanced or a.task_input != "onehot" or a.actions != "delta" or a.chunk > 1)
     if a.maze is not None and probing:
@@ -296,7 +316,9 @@ def main(argv: list[str] | None = None) -> int:
     model = LatentPolicyModel([data.state_dim], [data.action_dim], n_tasks, cfg)
     t = time.time()
     if a.fast:
-        hist = plain_bc(model, norm.apply(data), a.steps, a.batch_size, a.lr, a.seed)
+        weights = None if a.small_action_weight is None else small_action_weights(data.actions[:, :act_dim],
+                                                                                  a.small_action_weight)
+        hist = plain_bc(model, norm.apply(data), a.steps, a.batch_size, a.lr, a.seed, weights)
     else:
         hist = align(model, [norm.apply(data)], cfg)
     train_s = time.time() - t
@@ -374,12 +396,17 @@ def main(argv: list[str] | None = None) -> int:
                 rollout.make_env = make_env
             per_task[task] = {"success_rate": res.success_rate, "unstable": res.num_unstable,
                               "outcomes": res.outcomes,
-                              "mean_length": float(np.mean([e.length for e in res.episodes]))}
+                              "mean_length": float(np.mean([e.length for e in res.episodes])),
+                              # where the failures were closest to the cube (grip site minus cube, mm)
+                              "failed_closest_offset_mm": [[round(1000 * v, 1) for v in e.closest_offset]
+                                                           for e in res.episodes if not e.success],
+                              "failed_max_cube_height_mm": [round(1000 * e.max_cube_height, 1)
+                                                            for e in res.episodes if not e.success]}
         first = per_task[eval_tasks[0]]
         success, unstable = first["success_rate"], first["unstable"]
         extra = {"per_task": per_task, "options": {k: getattr(a, k) for k in (
             "balanced", "extra_obs", "task_input", "actions", "chunk", "ensemble_m", "layers", "lr", "horizon",
-            "seed", "batch_size", "fast")}}
+            "seed", "batch_size", "fast", "small_action_weight")}}
         a.task = eval_tasks[0]
     out = {"robot": a.robot, **extra, "task": a.task, "train_tasks": train_tasks, "demos": demos,
            "samples": len(data), "method": a.method, "preset": a.preset, "width": cfg.hidden,

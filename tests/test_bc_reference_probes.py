@@ -95,3 +95,10 @@ def test_probes_train_on_real_demos_and_evaluate_every_named_task(small_collecti
     # the absolute-goal targets are a joint-control option
     assert bc.main(["--robot", "UR5e", "--actions", "absolute", "--demos", "2", "--steps", "1",
                     "--data-dir", str(small_collection.path.parent)]) == 2
+
+
+def test_small_action_weights_favour_the_small_corrections_and_average_one():
+    actions = np.array([[1.0, -0.2, -1], [0.05, 0.0, 1], [0.0, 0.0, 1], [0.5, 0.5, -1]], dtype=np.float32)
+    w = bc.small_action_weights(actions, floor=0.1)  # raw 1, 10 (0.05 -> the floor), 10, 2
+    np.testing.assert_allclose(w, np.array([1, 10, 10, 2]) / 5.75, rtol=1e-6)
+    assert bc.main(["--small-action-weight", "0.1"]) == 2  # needs --fast
