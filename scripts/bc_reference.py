@@ -155,16 +155,16 @@ def small_action_weights(actions, floor: float):
 
 
 def plain_bc(model, data, steps: int, batch_size: int, lr: float, seed: int, weights=None) -> dict:
-    """Behavioural cloning alone: the loss and optimiser of ``xrobot.align.align`` at lambda = 0
+    """Behavioural cloning alone: the loss and optimiser of ``xrobot.methods.latent.align`` at lambda = 0
     (mean squared error, fused Adam, batches drawn without replacement pass after pass), without
     the discriminator it trains beside (which at lambda = 0 never reaches the model): the same
     objective with less work per step. Returns ``align``-style history lists."""
     import numpy as np
     import torch
 
-    from xrobot.align.losses import bc_loss
-    from xrobot.align.runtime import seed_everything
-    from xrobot.align.sampling import IndexStream
+    from xrobot.methods.latent.losses import bc_loss
+    from xrobot.core.runtime import seed_everything
+    from xrobot.core.sampling import IndexStream
 
     seed_everything(seed)
     stream = IndexStream(len(data), batch_size, np.random.default_rng(seed))
@@ -369,13 +369,13 @@ def main(argv: list[str] | None = None) -> int:
         from xrobot.arm.envs.spec import EnvSpec
         from xrobot.arm.evaluate import EvalConfig, evaluate_policy
 
-        import xrobot.evaluate.rollout as rollout
+        import xrobot.arm.envs.lift as lift  # evaluate_policy builds its env through lift.make_env
 
         per_task = {}
         for task in eval_tasks:
             policy = Controller(task)
             spec = EnvSpec(robot=a.robot, controller=a.controller, task_id=task).validate()
-            make_env = rollout.make_env
+            make_env = lift.make_env
 
             def make_env_resetting(spec_, _make=make_env, _policy=policy):
                 # the policy keeps per-episode memory (chunks, last gripper command): clear it at reset
@@ -389,12 +389,12 @@ def main(argv: list[str] | None = None) -> int:
                 env.reset = reset_policy_too
                 return env
 
-            rollout.make_env = make_env_resetting
+            lift.make_env = make_env_resetting
             try:
                 res = evaluate_policy(policy, spec, arr.layout, EvalConfig(episodes=a.episodes, seed=a.seed, video=0,
                                                                            horizon=a.horizon, progress=True))
             finally:
-                rollout.make_env = make_env
+                lift.make_env = make_env
             per_task[task] = {"success_rate": res.success_rate, "unstable": res.num_unstable,
                               "outcomes": res.outcomes,
                               "mean_length": float(np.mean([e.length for e in res.episodes])),
