@@ -18,7 +18,7 @@ ant's proxy goals of target goal 4, evaluated on proxy goal 0):
         --preset maze-mr --width 256 --steps 15000 --lr 3e-4 --episodes 20
 
 Joint-control probes (robot mode; every option defaults to the plain BC above, and each changes one
-thing, so one run measures one candidate against the default; scripts/joint_findings.md):
+thing, so one run measures one candidate against the default; docs/results-joint-imitation.md):
 
 * ``--balanced``: task-balanced batches (every task's rows repeated to the largest task's count);
 * ``--extra-obs cube_rel,grip_cmd,cube_xy``: features appended to the state: the cube relative to
