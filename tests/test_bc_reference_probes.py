@@ -4,19 +4,11 @@ demo-consistency probe's nearest-neighbour search."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
+from conftest import load_script as _load
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 bc = _load("bc_reference")

@@ -13,7 +13,7 @@ from torch import nn
 
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["seed_everything", "resolve_device", "torch_threads", "frozen", "record_epoch"]
+__all__ = ["seed_everything", "resolve_device", "torch_threads", "frozen", "record_epoch", "gradient_step"]
 
 
 def seed_everything(seed: int) -> None:
@@ -87,3 +87,11 @@ def record_epoch(history: dict[str, list], row: dict, progress=None) -> None:
         history.setdefault(key, []).append(value)
     if progress is not None:
         progress(row)
+
+
+def gradient_step(optimizer, loss) -> float:
+    """One optimiser step on ``loss`` (gradients cleared first); returns the loss as a float."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())

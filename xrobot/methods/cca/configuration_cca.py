@@ -9,8 +9,6 @@ from typing import ClassVar
 from xrobot.core.runtime import resolve_device
 from xrobot.errors import XRobotError
 from xrobot.methods.rl.configuration_rl import RLOptions
-from xrobot.methods.rl.method_rl import config_dict
-from xrobot.options import config_from_dict
 
 __all__ = ["CCAConfig"]
 
@@ -19,6 +17,8 @@ __all__ = ["CCAConfig"]
 class CCAConfig(RLOptions):
     """CCA + DDPG: linear maps of both domains' states into one space where the proxy tasks'
     trajectories are maximally correlated, then RL tracking the target task's source demos there."""
+
+    ARCHITECTURE = ("components", "actor_hidden")
 
     METHOD: ClassVar[str] = "cca"
 
@@ -44,13 +44,3 @@ class CCAConfig(RLOptions):
         resolve_device(self.device) if self.device != "auto" else None
         return self
 
-    def check_architecture(self, other: "CCAConfig") -> None:
-        if (self.components, self.actor_hidden) != (other.components, other.actor_hidden):
-            raise XRobotError("config does not match the model's architecture (components, actor_hidden)")
-
-    def to_dict(self) -> dict:
-        return config_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "CCAConfig":
-        return config_from_dict(cls, data)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from xrobot.core.runtime import record_epoch
+from xrobot.core.runtime import gradient_step, record_epoch
 from xrobot.errors import XRobotError
 
 __all__ = ["train_cond", "pad_batch", "COND_STATE_FILE"]
@@ -88,10 +88,7 @@ def train_cond(model, demos: list[tuple[np.ndarray, np.ndarray, int]],
             pred = model.forward_seq(ds, da, dpad, o, opad, d)
             valid = (~opad).unsqueeze(-1).float()
             loss = ((pred - a) ** 2 * valid).sum() / (valid.sum() * a.shape[-1])
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            total += float(loss.detach())
+            total += gradient_step(opt, loss)
         row = {"bc_loss": total / steps, "epoch": epoch, "epochs": cfg.epochs, "steps": steps,
                "wall_s": time.perf_counter() - start}
         record_epoch(history, row)

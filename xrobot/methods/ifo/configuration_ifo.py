@@ -7,18 +7,18 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from xrobot.errors import XRobotError
-from xrobot.methods.rl.configuration_rl import RLOptions
-from xrobot.methods.rl.method_rl import config_dict
-from xrobot.options import config_from_dict
+from xrobot.methods.rl.configuration_rl import LearnedMapOptions, RLOptions
 
 __all__ = ["IfOConfig"]
 
 
 @dataclass
-class IfOConfig(RLOptions):
+class IfOConfig(RLOptions, LearnedMapOptions):
     """IfO + DDPG: encoders ``f`` (source) and ``g`` (target) into one feature space and decoders
     back, trained so that DTW-matched states of two same-task demos get the same feature and each
     translates into the other; then RL tracking the target task's source demos in that space."""
+
+    ARCHITECTURE = ("feature_dim", "hidden", "actor_hidden")
 
     METHOD: ClassVar[str] = "ifo"
 
@@ -41,14 +41,6 @@ class IfOConfig(RLOptions):
     """Adam learning rate of the translation model."""
     batch_size: int = 256
     """Matched pairs per gradient step."""
-    max_steps_per_epoch: int | None = None
-    """Cap on gradient steps per epoch (quick runs)."""
-    min_steps_per_epoch: int | None = None
-    """Floor on gradient steps per epoch."""
-    seed: int = 0
-    """Seed of the pair draw, the networks and the RL."""
-    device: str = "auto"
-    """Where the translation model trains (RL runs on the CPU)."""
 
     def validate(self) -> "IfOConfig":
         from xrobot.core.sampling import check_epoch_bounds
@@ -70,14 +62,3 @@ class IfOConfig(RLOptions):
         check_epoch_bounds(self.min_steps_per_epoch, self.max_steps_per_epoch)
         return self
 
-    def check_architecture(self, other: "IfOConfig") -> None:
-        fields = ("feature_dim", "hidden", "actor_hidden")
-        if any(getattr(self, f) != getattr(other, f) for f in fields):
-            raise XRobotError(f"config does not match the model's architecture ({', '.join(fields)})")
-
-    def to_dict(self) -> dict:
-        return config_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "IfOConfig":
-        return config_from_dict(cls, data)

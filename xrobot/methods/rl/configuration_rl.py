@@ -4,11 +4,14 @@ inherited by each method's config."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import ClassVar
 
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.options import config_from_dict
 
-__all__ = ["RLOptions", "RL_ALGORITHMS"]
+__all__ = ["LearnedMapOptions", "RLOptions", "RL_ALGORITHMS"]
 
 RL_ALGORITHMS = ("ddpg", "sac")
 
@@ -44,6 +47,23 @@ class RLOptions:
     curve_window: int = 20
     """Last finished episodes over which a curve point's success rate and return are averaged."""
 
+    ARCHITECTURE: ClassVar[tuple[str, ...]] = ("actor_hidden",)
+    """Fields that shape the networks: a model and the config it is saved with must agree."""
+
+    def check_architecture(self, other: "RLOptions") -> None:
+        """Raise if ``self`` describes a different network than ``other`` (the model's config)."""
+        if any(getattr(self, f) != getattr(other, f) for f in self.ARCHITECTURE):
+            raise XRobotError(f"config does not match the model's architecture ({', '.join(self.ARCHITECTURE)})")
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able dict of every field (tuples as lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict):
+        """Inverse of :meth:`to_dict`; unknown keys are an error naming the valid fields."""
+        return config_from_dict(cls, data)
+
     def __post_init__(self) -> None:
         # tuples of layer sizes come back from JSON as lists
         for name in ("actor_hidden", "hidden"):
@@ -68,3 +88,18 @@ class RLOptions:
             raise XRobotError(f"action_noise must be >= 0, got {self.action_noise!r}")
         if not self.actor_hidden or not all(isinstance(v, int) and v >= 1 for v in self.actor_hidden):
             raise XRobotError(f"actor_hidden must be a tuple of positive integers, got {self.actor_hidden!r}")
+
+
+@dataclass
+class LearnedMapOptions:
+    """The training of a baseline's learned map before its RL (IfO's translation model, XIRL's
+    embedding): step bounds per epoch, seed and device."""
+
+    max_steps_per_epoch: int | None = None
+    """Cap on the map's gradient steps per epoch (quick runs)."""
+    min_steps_per_epoch: int | None = None
+    """Floor on the map's gradient steps per epoch."""
+    seed: int = 0
+    """Seed of the pair draw, the networks and the RL."""
+    device: str = "auto"
+    """Where the map trains (RL runs on the CPU)."""

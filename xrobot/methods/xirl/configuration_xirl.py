@@ -7,17 +7,17 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from xrobot.errors import XRobotError
-from xrobot.methods.rl.configuration_rl import RLOptions
-from xrobot.methods.rl.method_rl import config_dict
-from xrobot.options import config_from_dict
+from xrobot.methods.rl.configuration_rl import LearnedMapOptions, RLOptions
 
 __all__ = ["XIRLConfig"]
 
 
 @dataclass
-class XIRLConfig(RLOptions):
+class XIRLConfig(RLOptions, LearnedMapOptions):
     """XIRL: one embedding ``phi`` of both domains' states, learnt with temporal cycle consistency
     (TCC, classification loss) on same-task demo pairs; RL with ``r(s) = -||phi(s) - goal|| / kappa``."""
+
+    ARCHITECTURE = ("embedding_dim", "hidden", "actor_hidden")
 
     METHOD: ClassVar[str] = "xirl"
 
@@ -46,14 +46,6 @@ class XIRLConfig(RLOptions):
     """TCC epochs, each as many steps as the proxy demos make pairs (at least one)."""
     lr: float = 1e-4
     """Adam learning rate of the embedding."""
-    max_steps_per_epoch: int | None = None
-    """Cap on TCC steps per epoch (quick runs)."""
-    min_steps_per_epoch: int | None = None
-    """Floor on TCC steps per epoch."""
-    seed: int = 0
-    """Seed of the pair draw, the embedding and the RL."""
-    device: str = "auto"
-    """Where the embedding trains (RL runs on the CPU)."""
 
     def validate(self) -> "XIRLConfig":
         from xrobot.core.sampling import check_epoch_bounds
@@ -73,14 +65,3 @@ class XIRLConfig(RLOptions):
         check_epoch_bounds(self.min_steps_per_epoch, self.max_steps_per_epoch)
         return self
 
-    def check_architecture(self, other: "XIRLConfig") -> None:
-        fields = ("embedding_dim", "hidden", "actor_hidden")
-        if any(getattr(self, f) != getattr(other, f) for f in fields):
-            raise XRobotError(f"config does not match the model's architecture ({', '.join(fields)})")
-
-    def to_dict(self) -> dict:
-        return config_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "XIRLConfig":
-        return config_from_dict(cls, data)

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import torch
 
-from xrobot.core.runtime import record_epoch
+from xrobot.core.runtime import gradient_step, record_epoch
 from xrobot.errors import XRobotError
 from xrobot.methods.xirl.modeling_xirl import tcc_loss
 
@@ -49,10 +49,7 @@ def train_tcc(model, src: list[tuple[np.ndarray, int]], tgt: list[tuple[np.ndarr
             eu = model.encode(torch.as_tensor(np.stack(u), device=device), 0)
             ev = model.encode(torch.as_tensor(np.stack(v), device=device), 1)
             loss = tcc_loss(eu, ev, cfg.temperature)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            total += float(loss.detach())
+            total += gradient_step(opt, loss)
         row = {"tcc_loss": total / steps, "epoch": epoch, "epochs": cfg.epochs, "steps": steps,
                "wall_s": time.perf_counter() - start}
         record_epoch(history, row, progress)
