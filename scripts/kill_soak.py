@@ -1,5 +1,5 @@
 """Kill -9 a collection (and an export) at random moments, again and again, and check that nothing
-complete is ever lost: issue 38's soak test, on the maze's point domain (seconds per run).
+complete is ever lost: a fault soak on the maze's point domain (seconds per run).
 
 1. An uninterrupted ``xrobot maze collect`` into ``WORK/ref`` is the reference.
 2. The same command into ``WORK/soak`` is started ``--kills`` times and killed with SIGKILL at a
@@ -126,14 +126,21 @@ def main() -> int:
     p.add_argument("--kills", type=int, default=20, help="kills of each command (default 20)")
     p.add_argument("--episodes", type=int, default=25, help="demos per goal (default 25)")
     p.add_argument("--goals", default="0,4", help="goals collected (default 0,4)")
-    p.add_argument("--work", default="runs/kill_soak", help="scratch directory (emptied first)")
+    p.add_argument("--work", default="runs/kill_soak",
+                   help="scratch directory: new, empty, or an earlier soak's (emptied first; any other is refused)")
     p.add_argument("--seed", type=int, default=0, help="seed of the kill times")
     p.add_argument("--transfer", action="store_true", help="also kill a small maze transfer (minutes)")
     args = p.parse_args()
     rng = np.random.default_rng(args.seed)
     work = Path(args.work)
+    marker = work / ".xrobot-kill-soak"  # the soak empties only a directory it made itself
+    if work.exists() and (not work.is_dir() or (any(work.iterdir()) and not marker.exists())):
+        print(f"kill_soak.py: error: --work {str(work)!r} exists and is not an earlier soak's directory; "
+              f"give a new or empty one", file=sys.stderr)
+        return 2
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
+    marker.write_text("made by scripts/kill_soak.py; it empties this directory when run again\n")
     failures: list[str] = []
 
     t = time.time()

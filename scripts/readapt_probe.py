@@ -16,6 +16,7 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -40,6 +41,12 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     run = Path(a.run_dir)
+    out = Path(a.out or Path("runs") / "probes" / f"{run.parent.name}_{run.name}_plus{a.extra_epochs}")
+    marker = out / ".xrobot-readapt-probe"  # a rerun replaces only a probe copy it made itself
+    if out.exists() and not marker.exists():
+        print(f"readapt_probe.py: error: --out {str(out)!r} exists and is not an earlier probe's copy; "
+              f"give a new one", file=sys.stderr)
+        return 2
     policy = load_checkpoint(run / "checkpoint.pt")
     meta, cfg = policy.meta, policy.config
     tc = meta["transfer_config"]
@@ -48,9 +55,9 @@ def main(argv: list[str] | None = None) -> int:
     data = policy.normalizers[0].apply(DomainData(arr.states, arr.actions, arr.tasks, 0, arr.episode_starts))
     t = time.time()
     hist = adapt(policy.model, data, dataclasses.replace(cfg, adapt_epochs=a.extra_epochs, device="cpu"))
-    out = Path(a.out or Path("runs") / "probes" / f"{run.parent.name}_{run.name}_plus{a.extra_epochs}")
     shutil.rmtree(out, ignore_errors=True)
     shutil.copytree(run, out, ignore=shutil.ignore_patterns("videos", "evaluations"))
+    marker.write_text("made by scripts/readapt_probe.py; a rerun with the same --out replaces it\n")
     save_checkpoint(out / "checkpoint.pt", policy.model, cfg, policy.normalizers, meta)
     res = {"run": str(run), "extra_epochs": a.extra_epochs, "adapt_s": time.time() - t,
            "bc_loss_first": hist["bc_loss"][0], "bc_loss_last": hist["bc_loss"][-1]}

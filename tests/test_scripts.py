@@ -29,6 +29,22 @@ def test_every_script_finds_the_installed_package_from_any_directory(script, tmp
     assert "usage:" in proc.stdout
 
 
+@pytest.mark.parametrize("script, args", [("kill_soak.py", ["--work", "{dir}"]),
+                                          ("readapt_probe.py", ["{dir}/run", "--out", "{dir}"])])
+def test_scratch_scripts_refuse_a_directory_they_did_not_make(script, args, tmp_path):
+    """The scripts that empty or replace their output directory refuse one that holds a user's
+    file, before any work, and leave it as it was."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me\n")
+    proc = subprocess.run([sys.executable, str(SCRIPTS / script), *[a.format(dir=mine) for a in args]],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "is not an earlier" in proc.stderr.strip().splitlines()[-1]
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    assert (mine / "notes.txt").read_text() == "keep me\n"
+
+
 def test_bc_reference_trains_and_evaluates_on_real_demos(small_collection, tmp_path, capsys):
     import json
 
