@@ -210,6 +210,12 @@ def test_outcomes_command_tabulates_maze_runs_in_cells(tmp_path):
     # success, near, partway, no_progress, fell; failures' medians at the start, closest, end
     assert f"| {run} / run | point-swap | 4 | 1 | 1 | 1 | 1 | 0 | 5 | 2 | 3 |" in text
     assert "| **all** | medium/point-swap | 4 |" in text
+    # a rerun replaces the file it wrote; a user's own file of that name is refused and kept
+    assert cli_main(["outcomes", str(run), "--out", str(out)]) == 0 and out.read_text() == text
+    mine = tmp_path / "notes.md"
+    mine.write_text("# my notes\n")
+    assert cli_main(["outcomes", str(run), "--out", str(mine)]) == 2
+    assert mine.read_text() == "# my notes\n"
     # the aligned model on the same episodes (`xrobot maze evaluate --aligned`) is a row and a pool of its own
     (run / "evaluations").mkdir()
     (run / "evaluations" / "aligned_point-swap_goal25_seed0.json").write_text(json.dumps({

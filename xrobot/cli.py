@@ -54,18 +54,32 @@ class CommandParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+#: The first line of a table file a command writes (a markdown comment, invisible when rendered): a
+#: rerun replaces a file that ends with it, and refuses to replace any other.
+TABLE_FILE_MARK = "<!-- written by xrobot; a rerun with this --out replaces this file -->"
+
+
 def print_table(text: str, out: str | None) -> None:
-    """Print a markdown table, and write it to ``out`` too when given."""
+    """Print a markdown table, and write it to ``out`` too when given: a new file, or one an
+    earlier xrobot command wrote (:data:`TABLE_FILE_MARK`); any other file is refused in one line."""
     from pathlib import Path
 
     from xrobot.safeio import check_out_path, write_text_atomic
 
     if out:  # checked before the table is printed: a bad --out is refused in one line
         check_out_path("--out", out, directory=False)
+        path = Path(out)
+        if path.is_file():
+            try:
+                ours = path.read_text().startswith(TABLE_FILE_MARK)
+            except (OSError, UnicodeDecodeError):
+                ours = False
+            if not ours:
+                raise XRobotError(f"--out {out!r} exists and was not written by xrobot; give a new file")
     print(text)
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out, text.rstrip("\n") + "\n")
+        write_text_atomic(out, TABLE_FILE_MARK + "\n\n" + text.rstrip("\n") + "\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
