@@ -5,10 +5,10 @@ Checked against LeRobot 0.6.1 (with its ``dataset`` extra; torch 2.11.0, numpy 2
 numpy >= 2, so it cannot live in xrobot's environment (numpy < 2, robosuite's pin); run this
 script with a Python that has ``lerobot`` and ``h5py`` (it imports nothing of xrobot)::
 
-    python3.12 -m venv /work/venv-lerobot      # e.g. ~/.pyenv/versions/3.12.1/bin/python -m venv ...
-    /work/venv-lerobot/bin/pip install 'lerobot[dataset]==0.6.*' h5py
+    python3.12 -m venv ~/venvs/lerobot      # e.g. ~/.pyenv/versions/3.12.1/bin/python -m venv ...
+    ~/venvs/lerobot/bin/pip install 'lerobot[dataset]==0.6.*' h5py
     xrobot export data/UR5e_osc.hdf5 --format lerobot --out /tmp/ur5e_lerobot
-    /work/venv-lerobot/bin/python scripts/check_lerobot_export.py /tmp/ur5e_lerobot data/UR5e_osc.hdf5
+    ~/venvs/lerobot/bin/python scripts/check_lerobot_export.py /tmp/ur5e_lerobot data/UR5e_osc.hdf5
 
 It loads the directory with ``lerobot.datasets.lerobot_dataset.LeRobotDataset`` (from the local
 root, no hub) and fails on any warning LeRobot logs or raises while loading (0.6 warns, for

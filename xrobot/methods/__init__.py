@@ -119,14 +119,20 @@ BUILTIN_MODULES = ("xrobot.methods.latent.method_latent", "xrobot.methods.gama.m
                    "xrobot.methods.xirl.method_xirl")
 
 
+_builtin_loaded = False
+
+
 def _load_builtin() -> None:
     """Import every built-in method's module (each registers itself; an import already made costs
     nothing), then order the registry as :data:`BUILTIN_MODULES` lists them, methods registered
     from elsewhere after them, whatever was imported first."""
     import importlib
 
-    for module in BUILTIN_MODULES:  # (the layering test reads each method's own files)
-        importlib.import_module(module)
+    global _builtin_loaded
+    if not _builtin_loaded:
+        for module in BUILTIN_MODULES:  # (the layering test reads each method's own files)
+            importlib.import_module(module)
+        _builtin_loaded = True
     rank = {m: i for i, m in enumerate(BUILTIN_MODULES)}
     order = sorted(registry.REGISTRY.items(),
                    key=lambda item: rank.get(type(item[1]).__module__, len(rank)))  # stable: ties keep theirs
