@@ -1068,3 +1068,31 @@ def test_a_diverged_loss_stops_training_naming_phase_epoch_and_loss(tmp_path):
     with pytest.raises(XRobotError, match=r"^align epoch 1: \w+ is nan: training diverged"):
         align(model, domains, cfg, state_file=state)
     assert not state.exists()
+
+
+def test_concatenate_keeps_every_sample_and_shifts_episode_starts():
+    from xrobot.core.data import DomainData
+
+    a = DomainData(np.zeros((3, 2)), np.zeros((3, 1)), [0, 0, 1], 1, [0, 2], anchors=np.ones((3, 1)))
+    b = DomainData(np.ones((2, 2)), np.ones((2, 1)), [4, 4], 1, [0], anchors=np.zeros((2, 1)))
+    joined = DomainData.concatenate([a, b])
+    assert joined.tasks.tolist() == [0, 0, 1, 4, 4] and joined.episode_starts.tolist() == [0, 2, 3]
+    np.testing.assert_array_equal(joined.states[3:], b.states)
+    assert joined.anchors[:, 0].tolist() == [1, 1, 1, 0, 0] and joined.action_anchors is None
+    with pytest.raises(XRobotError, match="one domain only"):
+        DomainData.concatenate([a, DomainData(np.ones((2, 2)), np.ones((2, 1)), [4, 4], 0)])
+
+
+def test_target_oracle_aligns_with_and_adapts_on_the_target_domains_target_task():
+    from xrobot.core.data import DomainData
+    from xrobot.methods import get_method
+    from xrobot.pipeline import DomainArrays
+
+    d = lambda task, dom: DomainData(np.full((2, 2), task), np.zeros((2, 1)), [task, task], dom)
+    data = DomainArrays(d(1, 0), d(1, 1), d(4, 0), {}, d(4, 1))
+    oracle = get_method("target-oracle")
+    src, tgt = oracle.alignment_data(data)
+    assert src is data.src_proxy and tgt.domain == 1 and sorted(set(tgt.tasks.tolist())) == [1, 4]
+    assert oracle.adaptation_data(data) is data.tgt_target
+    ours = get_method("ours-s")
+    assert ours.adaptation_data(data) is data.src_target and not ours.reads_target_demos

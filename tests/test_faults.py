@@ -88,6 +88,7 @@ CASES = [
     (["transfer", "--method", "magic", "--out", "{root}/new"], "unknown method 'magic'; valid choices: ours, ours-s, gama, shared-features"),
     (["transfer", "--controller", "torque", "--out", "{root}/new"], "'torque'"),
     (["transfer", "--align-loss", "kl", "--out", "{root}/new"], "unknown align_loss 'kl'"),
+    (["transfer", "--cube-state", "xyz", "--out", "{root}/new"], "unknown cube-state 'xyz'; valid choices: none, relative, full"),
     (["transfer", "--preset", "huge", "--out", "{root}/new"], "unknown preset 'huge'"),
     (["transfer", "--device", "tpu", "--out", "{root}/new"], "unknown device 'tpu'"),
     (["maze", "transfer", "--setting", "Q", "--out", "{root}/new"], "unknown setting 'Q'"),

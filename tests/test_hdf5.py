@@ -80,7 +80,15 @@ def test_load_demo_arrays(tmp_path):
     assert one.num_episodes == 1 and len(one) == 4
     sub = arr.select_tasks([2])
     assert sub.episode_starts.tolist() == [0] and len(sub) == 7
-    assert load_demo_arrays(path, object_state=True).states.shape[1] == 30
+    full = load_demo_arrays(path, tasks=[0, 2], object_state=True)
+    assert full.states.shape[1] == 30
+    # only the blocks asked for, appended after the robot's own state, values those of the full layout
+    rel = load_demo_arrays(path, tasks=[0, 2], extra_keys=("gripper_to_cube_pos",))
+    assert rel.layout.keys == arr.layout.keys + ("gripper_to_cube_pos",) and rel.states.shape[1] == 23
+    np.testing.assert_array_equal(rel.states[:, :20], arr.states)
+    np.testing.assert_array_equal(rel.states[:, 20:], full.states[:, full.layout.slices()["gripper_to_cube_pos"]])
+    with pytest.raises(XRobotError, match="no extra state block 'robot0_eef_pos'"):
+        load_demo_arrays(path, extra_keys=("robot0_eef_pos",))
     with pytest.raises(XRobotError, match="no demos of tasks"):
         load_demo_arrays(path, tasks=[5])
 

@@ -2,6 +2,7 @@
 re-evaluation from the run directory, interruption, and bad input."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -251,6 +252,7 @@ def test_rerunning_an_interrupted_run_resumes_it(tmp_path, monkeypatch, tiny_run
     ({"tgt": "R2D2"}, "unknown robot 'R2D2'"),
     ({"lam": -1.0}, "--lam must be >= 0"),
     ({"align_loss": "kl"}, "unknown align_loss 'kl'; valid choices: adversarial, mmd"),
+    ({"cube_state": "xyz"}, "unknown cube-state 'xyz'; valid choices: none, relative, full"),
     ({"proxy_tasks_used": "3,4", "target_task": 4}, "subset of the tasks other than the target task 4"),
     ({"anchor_weight": -1.0}, "--anchor-weight must be >= 0, got -1.0"),
     ({"anchor_weight": 1.0, "method": "gama"}, r"--anchor-weight \(anchor_weight=1.0\) is not an option of method "
@@ -352,13 +354,16 @@ def test_shared_feature_baseline_runs_end_to_end(tiny_run, tmp_path):
 
 def test_joint_control_transfers_end_to_end_across_action_sizes(tmp_path):
     """Under joint-position control the robots share no command (Sawyer 8-D, UR5e 7-D actions):
-    collect, align with the state anchor and the grip-site motion anchor, adapt, evaluate with
-    video, and a checkpoint that acts as the in-memory policy did, on both robots."""
+    collect, align with the state anchor and the grip-site motion anchor on states that carry the
+    cube relative to the grip site, adapt, evaluate with video, and a checkpoint that acts as the
+    in-memory policy did, on both robots."""
     import numpy as np
 
+    from xrobot.arm.envs.layout import StateLayout
     from xrobot.methods import policy_from_run
 
     cfg = TransferConfig(controller="joint", method="ours-s", anchor_weight=1.0, motion_anchor_weight=1.0, seed=2,
+                         cube_state="relative",
                          data_dir=str(tmp_path / "data"), out=str(tmp_path / "run"), **{**TINY, "source_episodes": 1})
     metrics = run_transfer(cfg)
     run = RunDir(cfg.out)
@@ -372,7 +377,10 @@ def test_joint_control_transfers_end_to_end_across_action_sizes(tmp_path):
     assert len(history["adapt"]["action_anchor_loss"]) == TINY["adapt_epochs"]
     again = evaluate_run(run.path, episodes=TINY["episodes"], video=0, progress=False, write=False)
     assert [e["success"] for e in again.to_dict()["episodes"]] == [e["success"] for e in metrics["evaluation"]["episodes"]]
-    for domain, dim in ((0, 32), (1, 37)):
+    for robot in ("Sawyer", "UR5e"):
+        layout = StateLayout.from_json(policy.meta["state_layouts"][robot])
+        assert layout.keys[-1] == "gripper_to_cube_pos" and layout.sizes[-1] == 3
+    for domain, dim in ((0, 32 + 3), (1, 37 + 3)):
         action = policy.act(np.zeros(dim, np.float32), domain=domain, task=4)
         assert action.shape == (policy.action_dims[domain],) and np.all(np.abs(action) <= 1)
 
@@ -457,3 +465,25 @@ def test_a_third_pair_transfers_with_its_own_layouts_and_reevaluates_from_its_ch
         assert action.shape == (4,) and np.all(np.abs(action) <= 1)
     again = evaluate_run(cfg.out, episodes=TINY["episodes"], video=0, progress=False, write=False)
     assert [e["success"] for e in again.to_dict()["episodes"]] == [e["success"] for e in metrics["evaluation"]["episodes"]]
+
+
+def test_target_oracle_trains_on_the_target_robots_own_target_demos(tiny_run, tmp_path):
+    """The target oracle (a calibration row): the target robot's target-task demos are collected,
+    join its proxy tasks in the alignment's BC, and are what the common policy adapts on; the
+    checkpoint is the ours-s model; a domain without those demos refuses it before writing."""
+    from xrobot.data.hdf5 import DemoFile
+    from xrobot.methods import policy_from_run
+
+    cfg, _ = tiny_run
+    run_cfg = TransferConfig(method="target-oracle", data_dir=cfg.data_dir, out=str(tmp_path / "oracle"),
+                             **{**TINY, "episodes": 1, "video": 0})
+    metrics = run_transfer(run_cfg)
+    with DemoFile(Path(cfg.data_dir) / "UR5e_osc.hdf5") as f:
+        assert f.count_by_task()[4] == TINY["demos"]  # collected for the oracle alone
+    samples = metrics["phases"]["data"]["samples"]
+    assert samples["tgt_target"] > 0
+    assert policy_from_run(run_cfg.out).config.method == "ours-s"
+    assert RunDir(run_cfg.out).read_status()["state"] == "complete"
+    with pytest.raises(XRobotError, match="--align-from"):
+        TransferConfig(method="target-oracle", align_from=str(tmp_path / "oracle"), data_dir=cfg.data_dir,
+                       out=str(tmp_path / "again"), **TINY).validate()

@@ -177,9 +177,10 @@ def evaluate_policy(policy: PolicyFn, spec: EnvSpec, layout: StateLayout, cfg: E
     for i in range(cfg.episodes):
         seed = eval_seed(cfg.seed, spec.task_id, i)
         obs = env.reset(seed=seed)
-        got = StateLayout.from_obs(obs, object_state=any(k.startswith("cube") for k in layout.keys))
+        got = StateLayout.of_keys(obs, layout.keys) if all(k in obs for k in layout.keys) else None
         if got != layout:
-            raise XRobotError(f"{spec.robot}'s state layout {got.sizes} does not match the policy's "
+            mine = got.sizes if got is not None else sorted(set(layout.keys) - set(obs))
+            raise XRobotError(f"{spec.robot}'s state layout {mine} does not match the policy's "
                               f"{layout.sizes}; was the policy trained for another robot?")
         record = render and i < n_video
         frames, success, steps = [], False, 0

@@ -121,10 +121,11 @@ class RobotFamily(Family):
         of the tasks any cell reads of that robot, controller and data directory."""
         from xrobot.arm.collect import CollectConfig, collect, default_demo_path
         from xrobot.arm.envs.tasks import NUM_TASKS
+        from xrobot.arm.transfer import target_robot_tasks
 
         need: dict[tuple, dict] = {}
         for c in configs:
-            for robot, tasks in ((c.src, range(NUM_TASKS)), (c.tgt, c.proxy_tasks)):
+            for robot, tasks in ((c.src, range(NUM_TASKS)), (c.tgt, target_robot_tasks(c))):
                 key = (robot, c.controller, c.data_dir)
                 entry = need.setdefault(key, {"demos": 0, "tasks": set(), "seed": c.seed})
                 entry["demos"] = max(entry["demos"], c.demos)
@@ -186,6 +187,9 @@ for _table in (
           "(Sawyer 8-D, UR5e 7-D joint deltas); ours-s mmd is the default recipe there",
           (Variant("ours-s lam=0", {"method": "ours-s", "lam": 0.0}), Variant("ours-s lam=0.5", {"method": "ours-s", "lam": 0.5}),
            Variant("ours-s mmd", {"method": "ours-s", "align_loss": "mmd"}),
+           Variant("ours-s mmd + cube relative", {"method": "ours-s", "align_loss": "mmd", "cube_state": "relative"}),
+           Variant("target oracle (the target robot's own target demos), mmd + cube relative",
+                   {"method": "target-oracle", "align_loss": "mmd", "cube_state": "relative"}),
            Variant("gama", {"method": "gama"}),
            Variant("ours-s lam=0 + state and motion anchors", {"method": "ours-s", "lam": 0.0, "anchor_weight": 1.0,
                                                                 "motion_anchor_weight": 1.0}),

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from xrobot.arm.envs.layout import CUBE_STATES
 from xrobot.arm.envs.robots import MODEL_VERSION, NO_EXPERT_ROBOTS, SUPPORTED_ROBOTS, check_controller, check_robot
 from xrobot.arm.envs.tasks import NUM_TASKS, check_task
 from xrobot.errors import XRobotError, bad_choice
@@ -34,7 +35,7 @@ from xrobot.pipeline import (Domain, DomainArrays, RunOptions, TrainingOptions, 
 from xrobot.pipeline.summary import method_label, recipe_rows, summary_text as _rows_text, training_rows
 from xrobot.report import RunDir, outcome_text
 
-__all__ = ["TransferConfig", "RobotDomain", "run_transfer", "evaluate_run", "RunDir", "summary_rows",
+__all__ = ["TransferConfig", "RobotDomain", "run_transfer", "target_robot_tasks", "evaluate_run", "RunDir", "summary_rows",
            "summary_text"]
 
 SOURCE, TARGET = 0, 1  # domain ids
@@ -72,6 +73,11 @@ class TransferConfig(TrainingOptions, LatentOptions, AnchorOptions, RunOptions):
     encoder, the common policy and its decoder learn the target task together; the target robot
     still never sees it (zero-shot). Needs --lam 0: the alignment term compares the robots task
     by task, and the target robot has no demos of this one."""
+    cube_state: str = option("none", metavar="|".join(CUBE_STATES))
+    """What both robots' states add to their own joints, grip site and fingers (not in the paper,
+    whose state is the robot's alone, App. C.1): ``none``; ``relative``, the cube's position
+    relative to the grip site (3 numbers each robot measures alike, world frame); ``full``, the
+    cube's position, orientation and that offset."""
     workers: int = 1
     """Collection worker processes when demos are missing."""
 
@@ -87,6 +93,8 @@ class TransferConfig(TrainingOptions, LatentOptions, AnchorOptions, RunOptions):
                                   f"so a transfer has no demos of it; robots with demos: {', '.join(able)}")
         check_task(self.target_task)
         check_controller(self.controller)
+        if self.cube_state not in CUBE_STATES:
+            raise bad_choice("cube-state", self.cube_state, tuple(CUBE_STATES))
         if self.recipe is not None:
             from xrobot.arm.recipes import RECIPES
 
@@ -194,6 +202,7 @@ class RobotDomain(Domain):
     """Two robosuite robots lifting a block at one of nine positions (:mod:`xrobot.arm.envs`)."""
 
     config_key = "transfer"
+    offers_target_demos = True
 
     @property
     def num_tasks(self) -> int:
@@ -211,6 +220,8 @@ class RobotDomain(Domain):
                "proxy_tasks": c.proxy_tasks, "demos": c.demos, "seed": c.seed}
         if c.align_on_source_target:  # absent otherwise: earlier alignments' keys stay as they were
             key["source_tasks"] = c.source_alignment_tasks
+        if c.cube_state != "none":  # likewise
+            key["cube_state"] = c.cube_state
         return key
 
     def alignment_meta(self, layouts: dict) -> dict:
@@ -287,8 +298,8 @@ def _ensure_demos(cfg: TransferConfig) -> dict[str, Path]:
             _check_demo_file(path, robot, cfg.controller)
             with DemoFile(path) as f:
                 have = f.count_by_task()
-        # the target robot never needs (and never gets) demos of the target task
-        tasks = range(NUM_TASKS) if robot == cfg.src else cfg.proxy_tasks
+        # the target robot never needs (and never gets) demos of the target task, but for the oracle
+        tasks = range(NUM_TASKS) if robot == cfg.src else target_robot_tasks(cfg)
         missing = [k for k in tasks if have.get(k, 0) < cfg.demos]
         if missing:
             print(f"collecting {robot} demos for tasks {missing} into {path}", file=sys.stderr)
@@ -322,8 +333,10 @@ def _load_domains(cfg: TransferConfig, paths: dict[str, Path]):
     from xrobot.core.data import DomainData
     from xrobot.data.dataset import load_demo_arrays
 
-    src = load_demo_arrays(paths[cfg.src], tasks=list(range(NUM_TASKS)), max_demos_per_task=cfg.demos)
-    tgt = load_demo_arrays(paths[cfg.tgt], tasks=cfg.proxy_tasks, max_demos_per_task=cfg.demos)
+    extra = CUBE_STATES[cfg.cube_state]
+    src = load_demo_arrays(paths[cfg.src], tasks=list(range(NUM_TASKS)), max_demos_per_task=cfg.demos, extra_keys=extra)
+    tgt = load_demo_arrays(paths[cfg.tgt], tasks=target_robot_tasks(cfg), max_demos_per_task=cfg.demos,
+                           extra_keys=extra)
     for arr, robot in ((src, cfg.src), (tgt, cfg.tgt)):
         if arr.robot != robot or arr.controller != cfg.controller:
             raise XRobotError(f"demo file for {robot} holds {arr.robot}/{arr.controller} demos")
@@ -332,9 +345,25 @@ def _load_domains(cfg: TransferConfig, paths: dict[str, Path]):
     src_proxy, src_target = src.select_tasks(cfg.source_alignment_tasks), src.select_tasks([cfg.target_task])
     anchor = _shared_anchor(src_proxy, tgt) if cfg.anchor_weight > 0 else (lambda a: None)
     motion = _shared_motion(src_proxy, tgt) if cfg.motion_anchor_weight > 0 else (lambda a: None)
+    tgt_target = None
+    if _reads_target_demos(cfg):  # the target oracle: the target robot's own target-task demos
+        if cfg.target_task not in set(tgt.tasks.tolist()):
+            raise XRobotError(f"{paths[cfg.tgt]} has no demos of target task {cfg.target_task}")
+        tgt, tgt_target = tgt.select_tasks(cfg.proxy_tasks), tgt.select_tasks([cfg.target_task])
     as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts, anchor(a), motion(a))
     return (as_domain(src_proxy, SOURCE), as_domain(tgt, TARGET), as_domain(src_target, SOURCE),
-            {"src": src.layout, "tgt": tgt.layout})
+            {"src": src.layout, "tgt": tgt.layout}, None if tgt_target is None else as_domain(tgt_target, TARGET))
+
+
+def _reads_target_demos(cfg: TransferConfig) -> bool:
+    from xrobot.methods import get_method
+
+    return get_method(cfg.method).reads_target_demos
+
+
+def target_robot_tasks(cfg: TransferConfig) -> list[int]:
+    """The target robot's demos a run reads: the proxy tasks, and for the target oracle the target task."""
+    return sorted(cfg.proxy_tasks + ([cfg.target_task] if _reads_target_demos(cfg) else []))
 
 
 def _shared_anchor(*alignment_arrays):

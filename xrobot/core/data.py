@@ -81,6 +81,21 @@ class DomainData:
     def action_dim(self) -> int:
         return self.actions.shape[1]
 
+    @classmethod
+    def concatenate(cls, parts: list["DomainData"]) -> "DomainData":
+        """One domain's samples of ``parts`` in order (episode starts shifted; anchors kept where every
+        part has them)."""
+        domains = {p.domain for p in parts}
+        if len(domains) != 1:
+            raise XRobotError(f"concatenate: parts of one domain only, got domains {sorted(domains)}")
+        offsets = np.cumsum([0] + [len(p) for p in parts[:-1]])
+        starts = (None if any(p.episode_starts is None for p in parts) else
+                  np.concatenate([p.episode_starts + o for p, o in zip(parts, offsets)]))
+        joined = {name: None if any(getattr(p, name) is None for p in parts) else
+                  np.concatenate([getattr(p, name) for p in parts]) for name in ("anchors", "action_anchors")}
+        return cls(np.concatenate([p.states for p in parts]), np.concatenate([p.actions for p in parts]),
+                   np.concatenate([p.tasks for p in parts]), parts[0].domain, starts, **joined)
+
     def select_tasks(self, tasks: int | list[int] | tuple[int, ...]) -> "DomainData":
         """The samples of the given task id(s) only (episode_starts is dropped: indices change)."""
         wanted = np.atleast_1d(np.asarray(tasks, dtype=np.int64))

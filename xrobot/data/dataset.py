@@ -45,12 +45,24 @@ class DemoArrays:
 
 
 def load_demo_arrays(path: str | os.PathLike, tasks=None, max_demos_per_task: int | None = None,
-                     object_state: bool = False) -> DemoArrays:
+                     object_state: bool = False, extra_keys: tuple[str, ...] = ()) -> DemoArrays:
     """Load the demos of ``tasks`` (all if None), at most ``max_demos_per_task`` of each (in file
-    order), with or without the cube's state appended."""
+    order), with the cube's whole state appended (``object_state``), or only the blocks of it named
+    in ``extra_keys`` (in that order), or neither."""
     with DemoFile(path) as f:
         key = S.FILE_OBJECT_LAYOUT if object_state else S.FILE_STATE_LAYOUT
         layout = StateLayout.from_json(f.attrs[key])
+        if extra_keys:
+            if object_state:
+                raise ValueError("load_demo_arrays: give object_state or extra_keys, not both")
+            stored = StateLayout.from_json(f.attrs[S.FILE_OBJECT_LAYOUT])
+            sizes = dict(zip(stored.keys, stored.sizes))
+            unknown = [k for k in extra_keys if k not in sizes or k in layout.keys]
+            if unknown:
+                raise XRobotError(f"{str(path)!r}: no extra state block {unknown[0]!r}; its blocks beyond the "
+                                  f"robot's: {[k for k in stored.keys if k not in layout.keys]}")
+            layout = StateLayout(layout.keys + tuple(extra_keys),
+                                 layout.sizes + tuple(sizes[k] for k in extra_keys))
         taken: dict[int, int] = {}
         states, actions, task_ids, next_states, starts = [], [], [], [], []
         row = 0

@@ -45,8 +45,12 @@ class StateLayout:
 
     @classmethod
     def from_obs(cls, obs: Mapping[str, np.ndarray], object_state: bool = False) -> "StateLayout":
-        keys = PROPRIO_KEYS + (OBJECT_KEYS if object_state else ())
-        return cls(keys, tuple(int(np.size(obs[k])) for k in keys))
+        return cls.of_keys(obs, PROPRIO_KEYS + (OBJECT_KEYS if object_state else ()))
+
+    @classmethod
+    def of_keys(cls, obs: Mapping[str, np.ndarray], keys: tuple[str, ...]) -> "StateLayout":
+        """The layout of ``keys`` (in that order), each block as large as ``obs`` holds it."""
+        return cls(tuple(keys), tuple(int(np.size(obs[k])) for k in keys))
 
     @property
     def dim(self) -> int:

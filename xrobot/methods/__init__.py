@@ -116,7 +116,7 @@ def governed_options(cfg_cls: type) -> set[str]:
 BUILTIN_MODULES = ("xrobot.methods.latent.method_latent", "xrobot.methods.gama.method_gama",
                    "xrobot.methods.shared_features.method_shared_features", "xrobot.methods.cca.method_cca",
                    "xrobot.methods.cond.method_cond", "xrobot.methods.ifo.method_ifo",
-                   "xrobot.methods.xirl.method_xirl")
+                   "xrobot.methods.xirl.method_xirl", "xrobot.methods.target_oracle.method_target_oracle")
 
 
 _builtin_loaded = False

@@ -42,6 +42,9 @@ class Method:
     checkpoint_kind: ClassVar[str] = ""
     """The ``kind`` its checkpoints store; :func:`xrobot.methods.load_policy` dispatches on it (a
     property that reads it from the method's checkpoint module, where it is declared)."""
+    reads_target_demos: ClassVar[bool] = False
+    """Whether it trains on the target domain's target-task demos (a calibration row, the target
+    oracle; a transfer method never does): the domain then collects and loads them."""
     resumable: ClassVar[bool] = False
     """Whether its alignment is saved per epoch and as ``aligned.pt`` (resume, ``--align-from``)."""
 

@@ -33,21 +33,26 @@ __all__ = ["Domain", "DomainArrays", "Training", "run_pipeline", "run_name", "ru
 @dataclass
 class DomainArrays:
     """A run's training data as :class:`xrobot.core.data.DomainData`: both domains' proxy tasks and the
-    source's target task, and each domain's state layout (``layouts``, keyed as the domain keys them)."""
+    source's target task, and each domain's state layout (``layouts``, keyed as the domain keys them).
+    ``tgt_target``, the target domain's own target-task demos, only for a method that reads them
+    (:attr:`xrobot.methods.base.Method.reads_target_demos`: the target oracle, never a transfer)."""
 
     src_proxy: Any
     tgt_proxy: Any
     src_target: Any
     layouts: dict[str, Any]
+    tgt_target: Any = None
 
     def normalized(self, normalizers) -> "DomainArrays":
         src, tgt = normalizers
         return DomainArrays(src.apply(self.src_proxy), tgt.apply(self.tgt_proxy), src.apply(self.src_target),
-                            self.layouts)
+                            self.layouts, None if self.tgt_target is None else tgt.apply(self.tgt_target))
 
     def sizes(self) -> dict[str, int]:
-        return {"src_proxy": len(self.src_proxy), "tgt_proxy": len(self.tgt_proxy),
-                "src_target": len(self.src_target)}
+        out = {"src_proxy": len(self.src_proxy), "tgt_proxy": len(self.tgt_proxy), "src_target": len(self.src_target)}
+        if self.tgt_target is not None:
+            out["tgt_target"] = len(self.tgt_target)
+        return out
 
 
 class Domain:
@@ -55,6 +60,9 @@ class Domain:
 
     config_key: ClassVar[str] = "transfer"
     """Key of the run config in ``config.json`` (and of the report's config section)."""
+    offers_target_demos: ClassVar[bool] = False
+    """Whether :meth:`load_data` gives the target domain's target-task demos (``tgt_target``) to a
+    method that reads them (the target oracle)."""
 
     def __init__(self, cfg: Any):
         self.cfg = cfg

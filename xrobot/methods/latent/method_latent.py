@@ -66,7 +66,7 @@ class LatentMethod(Method):
             state = t.run.path / ALIGN_STATE_FILE  # per-epoch state: an interrupted run resumes from it
             resumed_epochs = saved_align_epochs(state)
             start = time.time()
-            hist = align(model, [data.src_proxy, data.tgt_proxy], settings, progress=t.progress("align"),
+            hist = align(model, self.alignment_data(data), settings, progress=t.progress("align"),
                          state_file=state)
             record = alignment_phase(hist, time.time() - start, resumed_epochs)
             t.metrics["throughput"] = throughput(model, hist, t.device)
@@ -82,9 +82,17 @@ class LatentMethod(Method):
         t.finish("align", record)
         t.domain.after_alignment(t, model)
         start = time.time()
-        hist = adapt(model, data.src_target, settings, progress=t.progress("adapt"))
+        hist = adapt(model, self.adaptation_data(data), settings, progress=t.progress("adapt"))
         t.finish("adapt", {"seconds": time.time() - start, "history": hist})
         return Trained(model, save_checkpoint, LoadedPolicy)
+
+    def alignment_data(self, data) -> list:
+        """What the alignment trains on, one DomainData per domain: both domains' proxy tasks."""
+        return [data.src_proxy, data.tgt_proxy]
+
+    def adaptation_data(self, data):
+        """What the common policy adapts on: the source domain's target-task demos."""
+        return data.src_target
 
     def unfinished_alignment(self, run, settings, alignment: dict, announce: bool = False):
         """If ``run`` holds an unfinished run (interrupted, killed, or failed after alignment), its
