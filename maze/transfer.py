@@ -50,7 +50,7 @@ from xrobot.pipeline import (Domain, DomainArrays, RunOptions, TrainingOptions, 
 from xrobot.pipeline.summary import method_label, recipe_rows, summary_text as _rows_text, training_rows
 from xrobot.report import outcome_text
 
-__all__ = ["MazeTransferConfig", "MazeDomain", "run_maze_transfer", "summary_rows", "summary_text"]
+__all__ = ["MazeTransferConfig", "MazeDomain", "run_maze_transfer", "target_domain_goals", "summary_rows", "summary_text"]
 
 
 @dataclass
@@ -187,6 +187,7 @@ class MazeDomain(Domain):
     """Two domains of one of the paper's maze settings (:mod:`maze.settings`), goals as tasks."""
 
     config_key = "maze_transfer"
+    offers_target_demos = True
 
     def __init__(self, cfg: MazeTransferConfig):
         super().__init__(cfg)
@@ -344,7 +345,7 @@ def _ensure_demos(cfg: MazeTransferConfig) -> dict[str, Path]:
         default_walker()  # the ant's expert: fail before collecting anything if it is missing
     paths = {}
     for role, domain in (("source", s.source), ("target", s.target)):
-        goals = list(range(num_tasks(cfg.maze))) if role == "source" else cfg.proxy_goals
+        goals = list(range(num_tasks(cfg.maze))) if role == "source" else target_domain_goals(cfg)
         path = default_demo_path(cfg.maze, domain, cfg.data_dir, cfg.expert_noise)
         res = collect(MazeCollectConfig(maze=cfg.maze, domain=domain, goals=goals, episodes=cfg.demos,
                                         seed=0, out=str(path), progress=cfg.progress,
@@ -365,16 +366,30 @@ def _load_domains(cfg: MazeTransferConfig, paths: dict[str, Path]):
     s = get_setting(cfg.setting)
     src = load_demo_arrays(paths["source"], tasks=list(range(num_tasks(cfg.maze))),
                            max_demos_per_task=cfg.demos)
-    tgt = load_demo_arrays(paths["target"], tasks=cfg.proxy_goals, max_demos_per_task=cfg.demos)
+    tgt = load_demo_arrays(paths["target"], tasks=target_domain_goals(cfg), max_demos_per_task=cfg.demos)
     for arr, dom in ((src, s.source), (tgt, s.target)):
         if arr.robot != dom:
             raise XRobotError(f"demo file for domain {dom!r} holds {arr.robot!r} demos")
-    if cfg.target_goal in set(tgt.tasks.tolist()):  # load_demo_arrays filtered: cannot happen
+    tgt_target = None
+    if _reads_target_demos(cfg):  # the target oracle: the target domain's own target-goal demos
+        tgt, tgt_target = tgt.select_tasks(cfg.proxy_goals), tgt.select_tasks([cfg.target_goal])
+    elif cfg.target_goal in set(tgt.tasks.tolist()):  # load_demo_arrays filtered: cannot happen
         raise AssertionError("target-domain data of the target goal")
     src_proxy, src_target = src.select_tasks(cfg.proxy_goals), src.select_tasks([cfg.target_goal])
     as_domain = lambda a, d: DomainData(a.states, a.actions, a.tasks, d, a.episode_starts)
     return (as_domain(src_proxy, SOURCE), as_domain(tgt, TARGET), as_domain(src_target, SOURCE),
-            {"source": src.layout, "target": tgt.layout})
+            {"source": src.layout, "target": tgt.layout}, None if tgt_target is None else as_domain(tgt_target, TARGET))
+
+
+def _reads_target_demos(cfg: MazeTransferConfig) -> bool:
+    from xrobot.methods import get_method
+
+    return get_method(cfg.method).reads_target_demos
+
+
+def target_domain_goals(cfg: MazeTransferConfig) -> list[int]:
+    """The target domain's goals a run reads: the proxy goals, and for the target oracle the target goal."""
+    return sorted(cfg.proxy_goals + ([cfg.target_goal] if _reads_target_demos(cfg) else []))
 
 
 def summary_rows(metrics: dict) -> list[tuple[str, object]]:

@@ -337,3 +337,21 @@ def test_an_interrupted_run_resumes_to_the_uninterrupted_checkpoint(tiny_run, tm
     second = torch.load(run.checkpoint, weights_only=True)["model_state"]
     assert all(torch.equal(first[k], second[k]) for k in first)
     assert len(m["phases"]["align"]["history"]["bc_loss"]) == 3
+
+
+def test_target_oracle_reads_the_target_domains_own_target_goal(tiny_run, tmp_path):
+    """The target oracle on the maze: the target domain's demos of the target goal are collected and
+    trained on; every other run's target-domain data leaves that goal out."""
+    from maze.transfer import target_domain_goals
+    from xrobot.data.hdf5 import DemoFile
+
+    cfg, _ = tiny_run
+    oracle = MazeTransferConfig(setting="OA", maze="umaze", method="target-oracle", target_goal="3,1", demos=2,
+                                seed=1, episodes=1, source_episodes=0, video=0, out=str(tmp_path / "oracle"),
+                                data_dir=cfg.data_dir, device="cpu", align_epochs=1, adapt_epochs=1,
+                                max_steps_per_epoch=2, threads=1, progress=False).validate()
+    assert target_domain_goals(oracle) == list(range(7)) and target_domain_goals(cfg) == cfg.proxy_goals
+    m = run_maze_transfer(oracle)
+    assert m["phases"]["data"]["samples"]["tgt_target"] > 0 and m["evaluation"]["num_episodes"] == 1
+    with DemoFile(m["phases"]["data"]["files"]["target"]) as f:
+        assert f.count_by_task()[4] == 2
