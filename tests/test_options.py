@@ -201,3 +201,43 @@ def test_a_latent_option_is_declared_once_and_reaches_every_place():
                 get_method("gama").check_options(TransferConfig(method="gama", **{f.name: changed[f.name]}),
                                                  governed_options(TransferConfig))
     assert set(changed) == {f.name for cls in (LatentOptions, AnchorOptions) for f in dataclasses.fields(cls)}
+
+
+@dataclass(kw_only=True)
+class Command(Base):
+    run_dir: str = option(positional=True)
+    """The run's directory."""
+    episodes: int = 50
+    """Rollouts."""
+
+
+@dataclass(kw_only=True)
+class ManyRuns:
+    run_dirs: list[str] = option(positional=True, metavar="RUN_DIR")
+    """The runs, 100% of them."""
+    steps: int = 2
+
+
+def test_a_positional_field_is_an_argument_without_a_flag(capsys):
+    p = _parser(Command)
+    assert given_options(p.parse_args(["runs/a"]), Command) == {"run_dir": "runs/a"}
+    given = given_options(p.parse_args(["--episodes", "3", "runs/a", "--seed", "2"]), Command)
+    assert Command(**given) == Command(run_dir="runs/a", episodes=3, seed=2)
+    text = p.format_help()
+    assert "--run-dir" not in text and "usage: demo [-h]" in text and text.split("\n")[0].endswith("run_dir")
+    assert "The run's directory." in text
+    with pytest.raises(SystemExit):
+        p.parse_args([])  # required: argparse names it
+    assert "the following arguments are required: run_dir" in capsys.readouterr().err
+    with pytest.raises(TypeError):
+        Command()  # and in Python too
+
+
+def test_a_positional_list_takes_one_or_more_values(capsys):
+    p = _parser(ManyRuns)
+    assert given_options(p.parse_args(["a", "b", "--steps", "5"]), ManyRuns) == {"run_dirs": ["a", "b"], "steps": 5}
+    text = p.format_help()
+    assert "RUN_DIR [RUN_DIR ...]" in text and "The runs, 100% of them." in text
+    with pytest.raises(SystemExit):
+        p.parse_args(["--steps", "5"])
+    assert "the following arguments are required: RUN_DIR" in capsys.readouterr().err

@@ -15,7 +15,9 @@ field defaults and the command line::
     add_options(parser, RunOptions)
     cfg = RunOptions(**{**bundle, **given_options(parser.parse_args(argv), RunOptions)})
 
-Flags: ``--field-name`` for every field; a ``bool`` that defaults to True gets ``--no-field-name``
+Flags: ``--field-name`` for every field (a field marked ``option(positional=True)`` is a
+positional argument instead: ``xrobot evaluate RUN_DIR``; one typed ``list[...]`` takes one or
+more values); a ``bool`` that defaults to True gets ``--no-field-name``
 (or the ``flag`` given to :func:`option`), one that defaults to False gets ``--field-name``. The
 value is parsed by the field's annotation (``int``, ``float``, ``str``, their ``| None``), or kept
 as the typed string where the field says ``parse="str"`` and its config's ``validate`` parses it.
@@ -45,14 +47,18 @@ _META = "xrobot.option"
 
 def option(default: Any = dataclasses.MISSING, *, flag: str | None = None, metavar: str | None = None,
            cli: bool = True, parse: str | None = None, required: bool = False,
-           methods: tuple[str, ...] | None = None, default_factory: Any = dataclasses.MISSING):
+           methods: tuple[str, ...] | None = None, positional: bool = False,
+           default_factory: Any = dataclasses.MISSING):
     """A dataclass field with CLI metadata: ``flag`` replaces the generated flag name, ``metavar``
     the value's placeholder, ``cli=False`` keeps the field out of the CLI (Python API only),
     ``parse="str"`` passes the typed text to the config unparsed, ``required`` makes the command
     line name it (the Python API keeps the default), ``methods`` names the only methods that take
-    a domain's option (any other given it is refused, :meth:`xrobot.methods.Method.check_options`)."""
+    a domain's option (any other given it is refused, :meth:`xrobot.methods.Method.check_options`),
+    ``positional`` makes it a positional argument (``metavar`` its name in the usage; a ``list``
+    field takes one or more values). A positional field usually has no default: the config is then
+    a ``kw_only`` dataclass, so that it may follow fields with defaults."""
     meta = {_META: {"flag": flag, "metavar": metavar, "cli": cli, "parse": parse, "required": required,
-                    "methods": tuple(methods) if methods is not None else None}}
+                    "methods": tuple(methods) if methods is not None else None, "positional": positional}}
     if default_factory is not dataclasses.MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -81,7 +87,7 @@ def field_docs(cls: type) -> dict[str, str]:
 
 def _meta(f: dataclasses.Field) -> dict:
     return {"flag": None, "metavar": None, "cli": True, "parse": None, "required": False, "methods": None,
-            **f.metadata.get(_META, {})}
+            "positional": False, **f.metadata.get(_META, {})}
 
 
 def option_methods(f: dataclasses.Field) -> tuple[str, ...] | None:
@@ -143,17 +149,21 @@ def _cli_order(cls: type) -> list[dataclasses.Field]:
 
 
 def add_options(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()) -> None:
-    """Add one flag per CLI field of dataclass ``cls`` (but ``skip``) to ``parser``.
+    """Add one flag (or positional argument) per CLI field of dataclass ``cls`` (but ``skip``) to
+    ``parser``.
 
     Defaults are :data:`argparse.SUPPRESS`: the namespace holds only what the user typed, read
     back with :func:`given_options`; the field defaults live in the dataclass alone."""
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
-    for f in _cli_order(cls):
+    fields = [f for f in _cli_order(cls) if _meta(f)["cli"] and f.name not in skip]
+    # positionals first, in declaration order: the usage line reads as the command is typed
+    for f in [f for f in fields if _meta(f)["positional"]] + [f for f in fields if not _meta(f)["positional"]]:
         meta = _meta(f)
-        if not meta["cli"] or f.name in skip:
-            continue
         kind = _scalar_type(hints[f.name])
+        if meta["positional"]:
+            _add_positional(parser, f, kind, meta, docs.get(f.name, ""))
+            continue
         if isinstance(f.default, bool) and bool in typing.get_args(hints[f.name]):
             kind = bool  # ``bool | str``: the flag sets the bool; the API may pass the str
         default = (f.default_factory() if f.default_factory is not dataclasses.MISSING  # type: ignore[misc]
@@ -165,10 +175,27 @@ def add_options(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...
         if kind is bool:
             kwargs["action"] = "store_false" if f.default is True else "store_true"
         else:
-            kwargs["type"] = _number(kind) if kind in (int, float) and meta["parse"] is None else str
+            kwargs["type"] = _value_type(kind, meta)
             if meta["metavar"]:
                 kwargs["metavar"] = meta["metavar"]
         parser.add_argument(option_flag(f), **kwargs)
+
+
+def _value_type(kind: Any, meta: dict):
+    """argparse ``type=`` of a value: a number parsed (its error naming the value), else the text."""
+    return _number(kind) if kind in (int, float) and meta["parse"] is None else str
+
+
+def _add_positional(parser: argparse.ArgumentParser, f: dataclasses.Field, kind: Any, meta: dict, doc: str) -> None:
+    """Field ``f`` as a positional argument: one value, or one or more for a ``list[...]`` field."""
+    kwargs: dict[str, Any] = {"help": _plain_text(doc) if doc else None}
+    if typing.get_origin(kind) is list:
+        kwargs["nargs"] = "+"
+        kind = (typing.get_args(kind) or (str,))[0]
+    kwargs["type"] = _value_type(kind, meta)
+    if meta["metavar"]:
+        kwargs["metavar"] = meta["metavar"]
+    parser.add_argument(f.name, **kwargs)
 
 
 def given_options(args: argparse.Namespace, cls: type) -> dict[str, Any]:
