@@ -5,8 +5,7 @@
 from __future__ import annotations
 
 import xrobot.arm.tables  # noqa: F401  (the domain's tables register on import)
-from xrobot.cli import add_run_flags, print_table, run_config
-from xrobot.options import add_options, given_options
+from xrobot.cli import add_command, add_run_flags, command_config, print_table, run_config
 
 __all__ = ["add_commands", "QUICK"]
 
@@ -23,17 +22,15 @@ def add_commands(sub) -> None:
 def _add_collect(sub) -> None:
     from xrobot.arm.collect import CollectConfig
 
-    p = sub.add_parser("collect", help="collect scripted expert demonstrations for one robot",
-                       description="Collect successful scripted-expert Block Lifting demonstrations "
-                                   "into one HDF5 file (robomimic layout). Rerun to resume.")
-    add_options(p, CollectConfig)
-    p.set_defaults(func=_cmd_collect)
+    add_command(sub, "collect", CollectConfig, _cmd_collect, help="collect scripted expert demonstrations for one robot",
+                description="Collect successful scripted-expert Block Lifting demonstrations "
+                            "into one HDF5 file (robomimic layout). Rerun to resume.")
 
 
 def _cmd_collect(args) -> int:
     from xrobot.arm.collect import CollectConfig, collect
 
-    result = collect(CollectConfig(**given_options(args, CollectConfig)))
+    result = collect(CollectConfig(**command_config(args, CollectConfig)))
     print(result.summary())
     return 130 if result.interrupted else 0
 
@@ -48,14 +45,13 @@ def _add_transfer(sub) -> None:
     from xrobot.arm.recipes import RECIPES
     from xrobot.arm.transfer import TransferConfig
 
-    p = sub.add_parser("transfer", help="align, adapt and evaluate zero-shot on the target robot",
-                       description="Zero-shot transfer of one Block Lifting task from --src to --tgt: "
-                                   "collects missing demos, aligns on the eight proxy tasks of both "
-                                   "robots, adapts on the source robot's target-task demos, evaluates "
-                                   "on the target robot, writes a run directory with a report.")
-    add_options(p, TransferConfig)
+    p = add_command(sub, "transfer", TransferConfig, _cmd_transfer,
+                    help="align, adapt and evaluate zero-shot on the target robot",
+                    description="Zero-shot transfer of one Block Lifting task from --src to --tgt: "
+                                "collects missing demos, aligns on the eight proxy tasks of both "
+                                "robots, adapts on the source robot's target-task demos, evaluates "
+                                "on the target robot, writes a run directory with a report.")
     add_run_flags(p, QUICK, RECIPES)
-    p.set_defaults(func=_cmd_transfer)
 
 
 def _cmd_transfer(args) -> int:
@@ -70,26 +66,21 @@ def _cmd_transfer(args) -> int:
 
 
 def _add_evaluate(sub) -> None:
-    p = sub.add_parser("evaluate", help="re-evaluate a run directory's checkpoint",
-                       description="Evaluate a transfer run from its directory alone.")
-    p.add_argument("run_dir")
-    p.add_argument("--robot", default=None, help="robot to run on (default: the run's target robot)")
-    p.add_argument("--task", type=int, default=None, help="task id (default: the run's target task)")
-    p.add_argument("--episodes", type=int, default=50)
-    p.add_argument("--video", type=int, default=None, metavar="N", help="videos of the first N episodes (default all)")
-    p.add_argument("--no-video", action="store_true")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=_cmd_evaluate)
+    from xrobot.arm.evaluate import EvaluateRunConfig
+
+    add_command(sub, "evaluate", EvaluateRunConfig, _cmd_evaluate, no_video=True,
+                help="re-evaluate a run directory's checkpoint",
+                description="Evaluate a transfer run from its directory alone.")
 
 
 def _cmd_evaluate(args) -> int:
-    from xrobot.report import outcome_text
+    from xrobot.arm.evaluate import EvaluateRunConfig
     from xrobot.arm.transfer import evaluate_run
+    from xrobot.report import outcome_text
 
-    res = evaluate_run(args.run_dir, robot=args.robot, task=args.task, episodes=args.episodes,
-                       video=0 if args.no_video else args.video, seed=args.seed,
-                       progress=not args.no_progress)
+    cfg = EvaluateRunConfig(**command_config(args, EvaluateRunConfig))
+    res = evaluate_run(cfg.run_dir, robot=cfg.robot, task=cfg.task, episodes=cfg.episodes, video=cfg.video,
+                       seed=cfg.seed, progress=cfg.progress)
     print(f"{res.robot} task {res.task_id}: success rate {res.success_rate:.3f} over "
           f"{len(res.stable)} stable episodes ({res.num_unstable} unstable) in {res.seconds:.1f} s; "
           f"episodes: {outcome_text(res.outcomes)}")
@@ -97,31 +88,28 @@ def _cmd_evaluate(args) -> int:
 
 
 def _add_diagnose(sub) -> None:
-    p = sub.add_parser("diagnose", help="offline: where a run's latent space puts the target gripper",
-                       description="Fit a probe from the source robot's latent states to its gripper "
-                                   "position, read it on the target robot's latents (the gripper belief), "
-                                   "and compare the adapted policy's actions with the expert's on the target "
-                                   "task (xrobot.arm.diagnose). Writes RUN_DIR/diagnosis.json.")
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--demos", type=int, default=100, help="demos per task and robot to read (default 100)")
-    p.add_argument("--steps", type=int, default=2000, help="probe training steps (default 2000)")
-    p.add_argument("--data-dir", default=None, help="demo files' directory (default: the run's)")
-    p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=_cmd_diagnose)
+    from xrobot.arm.diagnose import DiagnoseConfig
+
+    add_command(sub, "diagnose", DiagnoseConfig, _cmd_diagnose,
+                help="offline: where a run's latent space puts the target gripper",
+                description="Fit a probe from the source robot's latent states to its gripper "
+                            "position, read it on the target robot's latents (the gripper belief), "
+                            "and compare the adapted policy's actions with the expert's on the target "
+                            "task (xrobot.arm.diagnose). Writes RUN_DIR/diagnosis.json.")
 
 
 def _cmd_diagnose(args) -> int:
-    from xrobot.arm.diagnose import DIAGNOSIS_FILE, NEAR_CUBE, diagnose_run, summary_row
+    from xrobot.arm.diagnose import DIAGNOSIS_FILE, NEAR_CUBE, DiagnoseConfig, diagnose_run, summary_row
     from xrobot.report import RunDir
     from xrobot.safeio import read_json
 
+    cfg = DiagnoseConfig(**command_config(args, DiagnoseConfig))
     fmt = lambda v, sign="+": "-" if v is None else " ".join(f"{x:{sign}.1f}" for x in v)
     print("| run | zero-shot success | target belief bias x y z (cm) | its RMSE (cm) | source floor RMSE "
           "(cm) | target action bias, first 3 components (OSC: x y z; joint: joints 1-3) |")
     print("|---|---|---|---|---|---|")
-    for run_dir in args.run_dirs:
-        diag = diagnose_run(run_dir, demos=args.demos, seed=args.seed, steps=args.steps,
-                            data_dir=args.data_dir)
+    for run_dir in cfg.run_dirs:
+        diag = diagnose_run(run_dir, demos=cfg.demos, seed=cfg.seed, steps=cfg.steps, data_dir=cfg.data_dir)
         metrics = RunDir(run_dir).metrics
         rate = read_json(metrics, what="metrics.json").get("success_rate") if metrics.exists() else None
         row = summary_row(diag, rate)
@@ -134,16 +122,16 @@ def _cmd_diagnose(args) -> int:
 
 
 def _add_outcomes(sub) -> None:
-    p = sub.add_parser("outcomes", help="how the evaluated episodes of some runs ended",
-                       description="One row per evaluation of the runs (their own and every re-evaluation): "
-                                   "outcome counts and how close the failures came (xrobot.report.outcomes).")
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--out", default=None, help="also write the table here (markdown)")
-    p.set_defaults(func=_cmd_outcomes)
+    from xrobot.report.outcomes import OutcomesConfig
+
+    add_command(sub, "outcomes", OutcomesConfig, _cmd_outcomes, help="how the evaluated episodes of some runs ended",
+                description="One row per evaluation of the runs (their own and every re-evaluation): "
+                            "outcome counts and how close the failures came (xrobot.report.outcomes).")
 
 
 def _cmd_outcomes(args) -> int:
-    from xrobot.report.outcomes import outcome_tables
+    from xrobot.report.outcomes import OutcomesConfig, outcome_tables
 
-    print_table(outcome_tables(args.run_dirs), args.out)
+    cfg = OutcomesConfig(**command_config(args, OutcomesConfig))
+    print_table(outcome_tables(cfg.run_dirs), cfg.out)
     return 0

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,9 +31,10 @@ from xrobot.data.dataset import DemoArrays
 from xrobot.arm.envs.layout import ANCHOR_KEY, OBJECT_KEYS
 from xrobot.core.probe import fit_latent_probe
 from xrobot.errors import XRobotError
+from xrobot.options import option
 from xrobot.safeio import write_json
 
-__all__ = ["NEAR_CUBE", "fit_latent_probe", "gripper_belief", "action_error", "diagnose_run",
+__all__ = ["DiagnoseConfig", "NEAR_CUBE", "fit_latent_probe", "gripper_belief", "action_error", "diagnose_run",
            "summary_row", "DIAGNOSIS_FILE"]
 
 NEAR_CUBE = 0.05
@@ -143,6 +145,22 @@ def action_error(policy, arrays: DemoArrays, task: int) -> dict:
     out["near_cube"]["zero_rmse"] = (np.round(np.sqrt((expert[near] ** 2).mean(0)), 4).tolist()
                                      if near.any() else None)
     return out
+
+
+@dataclass(kw_only=True)
+class DiagnoseConfig:
+    """Options of ``xrobot diagnose`` (:func:`diagnose_run` of each run)."""
+
+    run_dirs: list[str] = option(positional=True, metavar="RUN_DIR")
+    """The run directories to diagnose."""
+    demos: int = 100
+    """Demos per task and robot to read."""
+    steps: int = 2000
+    """Probe training steps."""
+    data_dir: str | None = None
+    """Demo files' directory (default: the run's)."""
+    seed: int = 0
+    """Seed of the probe's held-out episodes and of its training."""
 
 
 def diagnose_run(run_dir: str | os.PathLike, demos: int = 100, seed: int = 0, steps: int = 2000,

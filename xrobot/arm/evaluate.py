@@ -36,8 +36,10 @@ import numpy as np
 from xrobot.arm.envs.layout import StateLayout
 from xrobot.arm.envs.spec import EnvSpec
 from xrobot.errors import XRobotError
+from xrobot.options import option
+from xrobot.pipeline.options import EvaluationOptions
 
-__all__ = ["EvalConfig", "EpisodeResult", "EvalResult", "evaluate_policy", "eval_seed", "OUTCOMES",
+__all__ = ["EvalConfig", "EvaluateRunConfig", "EpisodeResult", "EvalResult", "evaluate_policy", "eval_seed", "OUTCOMES",
            "REACH_RADIUS"]
 
 #: Grip site to cube centre (m) within which the gripper has reached the cube: the cube's half
@@ -51,24 +53,16 @@ PolicyFn = Callable[[np.ndarray], np.ndarray]  # flat state [S] -> action [A]
 
 
 @dataclass
-class EvalConfig:
-    """How to evaluate."""
+class EvalConfig(EvaluationOptions):
+    """How to evaluate: :class:`~xrobot.pipeline.options.EvaluationOptions` (the initial arm poses
+    are the episodes' seeded states) and how the videos are drawn."""
 
-    episodes: int = 50
-    """Rollouts on the target task."""
-    seed: int = 0
-    """Seed of the initial arm poses (a stream separate from the demonstrations')."""
-    video: int | None = None
-    """Record the first N episodes; None records every episode, 0 none."""
-    video_size: int = 192
+    video_size: int = option(192, cli=False)
     """Video frame width and height (pixels)."""
-    frame_skip: int = 2
+    frame_skip: int = option(2, cli=False)
     """Draw every k-th control step."""
-    horizon: int | None = None
+    horizon: int | None = option(None, cli=False)
     """Step limit; None: the controller's default."""
-    progress: bool | str = True
-    """Show progress: a bar on a terminal, a line every few episodes otherwise (see
-    :mod:`xrobot.arm.progress`)."""
 
     def validate(self) -> "EvalConfig":
         if self.episodes < 1:
@@ -78,6 +72,19 @@ class EvalConfig:
         if self.video is not None and self.video < 0:
             raise XRobotError(f"--video must be >= 0, got {self.video}")
         return self
+
+
+@dataclass(kw_only=True)
+class EvaluateRunConfig(EvalConfig):
+    """Options of ``xrobot evaluate``: a run directory, where to evaluate it, and how
+    (:class:`EvalConfig`)."""
+
+    run_dir: str = option(positional=True)
+    """The run directory (``xrobot transfer``'s ``--out``)."""
+    robot: str | None = None
+    """Robot to run on (default: the run's target robot)."""
+    task: int | None = None
+    """Task id (default: the run's target task)."""
 
 
 @dataclass

@@ -6,6 +6,8 @@ offers (a method's objective is declared in its own configuration, e.g.
 :class:`xrobot.methods.latent.configuration_latent.LatentOptions`) and adds its own fields; where its
 default differs (the maze's method is ``ours``), it redeclares the field with the new default and
 keeps the docstring written here. The CLI is generated from the fields (:mod:`xrobot.options`).
+:class:`EvaluationOptions` are those of an evaluation, which each domain's evaluation config and
+re-evaluation command (``xrobot evaluate``, ``xrobot maze evaluate``) inherit.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from dataclasses import dataclass
 
 from xrobot.options import option
 
-__all__ = ["TrainingOptions", "RunOptions", "TRAINING_OPTIONS"]
+__all__ = ["TrainingOptions", "RunOptions", "EvaluationOptions", "TRAINING_OPTIONS"]
 
 
 @dataclass
@@ -65,6 +67,20 @@ class TrainingOptions:
 #: The fields of :class:`TrainingOptions`: what a method may accept or refuse.
 TRAINING_OPTIONS = tuple(TrainingOptions.__dataclass_fields__)
 
+
+
+@dataclass
+class EvaluationOptions:
+    """How a policy is evaluated, in any domain: episodes, their seed, videos, progress."""
+
+    episodes: int = 50
+    """Rollouts to run (episodes)."""
+    seed: int = 0
+    """Seed of the episodes' initial states (a stream separate from the demonstrations')."""
+    video: int | None = option(None, metavar="N")
+    """Videos of the first N episodes; None (the default): every episode, 0: none."""
+    progress: bool | str = True
+    """Show progress: a bar on a terminal, a line every few episodes otherwise."""
 
 @dataclass
 class RunOptions:

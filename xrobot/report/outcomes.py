@@ -22,14 +22,26 @@ Evaluations made before the measures existed are skipped, and counted.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from xrobot.errors import XRobotError
+from xrobot.options import option
 from xrobot.safeio import read_json
 
-__all__ = ["evaluations", "outcome_tables"]
+__all__ = ["OutcomesConfig", "evaluations", "outcome_tables"]
+
+
+@dataclass(kw_only=True)
+class OutcomesConfig:
+    """Options of ``xrobot outcomes`` (:func:`outcome_tables` of the runs)."""
+
+    run_dirs: list[str] = option(positional=True, metavar="RUN_DIR")
+    """The run directories (robot or maze runs)."""
+    out: str | None = None
+    """Also write the table here (markdown)."""
 
 
 def evaluations(run_dir: Path) -> list[tuple[str, dict]]:
