@@ -38,7 +38,7 @@ import math
 import sys
 import time
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -51,8 +51,10 @@ from xrobot.data import schema as S
 from xrobot.data.hdf5 import DemoFile, DemoWriter, Episode, TaskStats
 from xrobot.data.layout import StateLayout
 from xrobot.errors import MAX_COUNT, MAX_SEED, XRobotError, bad_choice, check_int
+from xrobot.options import option
 
 __all__ = ["SCALES", "DEFAULT_ACTION_NOISE", "default_action_noise", "demos_per_goal", "MazeCollectConfig",
+           "MazeCollectCommand",
            "MazeCollectResult", "collect", "collect_setting", "default_demo_path", "episode_seed", "domain_layout",
            "env_args", "check_demo_file"]
 
@@ -150,22 +152,31 @@ class MazeCollectConfig:
     """Options of ``xrobot maze collect`` for one domain."""
 
     maze: str = "umaze"
+    """The maze (umaze or medium)."""
     domain: str = "point"
-    goals: list[int] | str | None = "all"
-    """Goal ids to collect (``"all"``, ``"0-5"``, ``"0,4"``)."""
+    """The domain to collect (``xrobot maze collect`` takes it or ``--setting``)."""
+    goals: list[int] | str | None = option("all", parse="str")
+    """Goal ids to collect (``all``, ``0-5``, ``0,4``)."""
     episodes: int | None = None
-    """Kept demos per goal; None: from ``scale``."""
+    """Kept demos per goal (default: from ``--scale``)."""
     scale: str = "small"
+    """Demos per goal when --episodes is not given: ``paper`` (~10k trajectories), ``small`` (a
+    tenth), ``tiny`` (5 per goal)."""
     seed: int = 0
+    """Base seed of the demo episodes."""
     out: str | None = None
+    """Output file (only with --domain; default: the domain's file under --data-dir)."""
     data_dir: str = "data/maze"
-    video: int = 0
+    """Directory of the demo files."""
+    video: int = option(0, metavar="N")
     """Write videos of the first N kept demos (beside the file, ``<stem>_videos/``)."""
-    video_size: int = 192
-    action_noise: float | None = None
-    """DART noise on the executed expert action (std per dimension; the clean action is recorded).
-    None: the agent's default (``DEFAULT_ACTION_NOISE``: ant 0.1, point 0)."""
+    video_size: int = option(192, cli=False)
+    """Video frame size in pixels."""
+    action_noise: float | None = option(None, flag="--expert-noise", metavar="STD")
+    """DART noise std on the executed expert action, recorded clean (default: the agent's,
+    ``DEFAULT_ACTION_NOISE``: ant 0.1, point 0)."""
     progress: bool = True
+    """Show progress bars."""
 
     def validate(self) -> "MazeCollectConfig":
         get_maze(self.maze)
@@ -199,6 +210,20 @@ class MazeCollectConfig:
 
 
 @dataclass
+class MazeCollectCommand(MazeCollectConfig):
+    """Options of ``xrobot maze collect``: one domain (:class:`MazeCollectConfig`), or both of a
+    setting (:func:`collect_setting`)."""
+
+    setting: str | None = None
+    """Collect both domains of this setting (every goal); give it or --domain."""
+    domain: str | None = None  # the command names one of --setting or --domain
+
+    def domain_config(self) -> MazeCollectConfig:
+        """The one domain's :class:`MazeCollectConfig` (``--domain``)."""
+        return MazeCollectConfig(**{f.name: getattr(self, f.name) for f in fields(MazeCollectConfig)})
+
+
+@dataclass
 class MazeCollectResult:
     path: Path
     maze: str
@@ -211,6 +236,8 @@ class MazeCollectResult:
     videos: list[Path] = field(default_factory=list)
 
     def summary(self) -> str:
+        from xrobot.report.console import collection_footer
+
         cells = free_cells(self.maze)
         lines = [f"{self.maze}/{self.domain}",
                  f"{'goal':>4} {'cell':>7} {'kept':>6} {'attempts':>8} {'expert success':>14}"]
@@ -218,11 +245,8 @@ class MazeCollectResult:
             st = self.stats.get(k, TaskStats())
             rate = (st.attempts - st.failures) / st.attempts if st.attempts else float("nan")
             lines.append(f"{k:>4} {str(cells[k]):>7} {self.kept[k]:>6} {st.attempts:>8} {rate:>14.1%}")
-        sps = self.steps / self.seconds if self.seconds > 0 else 0.0
-        lines.append(f"{self.path}: {sum(self.kept.values())} demos of these goals; this run "
-                     f"{self.steps} steps in {self.seconds:.1f} s ({sps:.0f} steps/s)")
-        if self.interrupted:
-            lines.append("interrupted: every complete demo is kept; rerun the same command to resume")
+        lines += collection_footer(self.path, sum(self.kept.values()), self.steps, self.seconds, self.interrupted,
+                                   of=" of these goals")
         return "\n".join(lines)
 
 

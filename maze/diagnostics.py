@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,10 +31,12 @@ from maze.collect import default_demo_path
 from maze.settings import SOURCE, TARGET, available_settings, get_setting
 from xrobot.errors import XRobotError
 from xrobot.core.probe import fit_latent_probe
+from xrobot.report.rundir import RunDirArgument, RunsTableOptions
 from xrobot.report import RunDir
 from xrobot.safeio import read_json, write_json
 
-__all__ = ["alignment_score", "action_transfer", "latent_picture", "diagnose_maze_run"]
+__all__ = ["alignment_score", "action_transfer", "latent_picture", "diagnose_maze_run", "MazeDiagnoseConfig",
+           "ProxyCheckConfig", "proxy_check_table"]
 
 
 def _encode(model, states: np.ndarray, norm, domain: int) -> np.ndarray:
@@ -159,6 +162,12 @@ def latent_picture(models: list[tuple[str, object]], normalizers, setting: str, 
     return svg_scatter(panels), info
 
 
+@dataclass(kw_only=True)
+class MazeDiagnoseConfig(RunDirArgument):
+    """Options of ``xrobot maze diagnose`` (:func:`diagnose_maze_run`): a finished ours / ours-s run
+    of setting O or OA."""
+
+
 def diagnose_maze_run(run_dir: str | os.PathLike, write: bool = True) -> dict:
     """:func:`action_transfer` of a finished run, from its directory and its demo files (the
     source's target-goal demos it was adapted on); written to ``action_transfer.json`` there."""
@@ -190,6 +199,16 @@ def diagnose_maze_run(run_dir: str | os.PathLike, write: bool = True) -> dict:
     if write:
         write_json(run.path / "action_transfer.json", out)
     return out
+
+
+@dataclass(kw_only=True)
+class ProxyCheckConfig(RunsTableOptions):
+    """Options of ``xrobot maze proxy-check`` (:func:`proxy_check_table` of finished ours / ours-s runs)."""
+
+    goals: int = 3
+    """Proxy goals per run."""
+    episodes: int = 30
+    """Episodes per goal and domain."""
 
 
 def proxy_check_table(runs: list[str | os.PathLike], goals: int = 3, episodes: int = 30) -> str:

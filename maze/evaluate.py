@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,9 +28,12 @@ from maze.envs import MazeDomainEnv, cell_of, parse_goal
 from maze.experts import cell_distances
 from maze.settings import TARGET
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.options import option
+from xrobot.pipeline.options import EvaluationOptions
 from xrobot.report import RunDir
+from xrobot.report.rundir import RunDirArgument
 
-__all__ = ["eval_seed", "policy_act", "evaluate_policy_on", "evaluate_maze_run", "episode_outcome", "OUTCOMES", "proxy_check",
+__all__ = ["MazeEvaluateConfig", "eval_seed", "policy_act", "evaluate_policy_on", "evaluate_maze_run", "episode_outcome", "OUTCOMES", "proxy_check",
            "spread_goals"]
 
 OUTCOMES = ("success", "near", "partway", "no_progress", "fell")
@@ -202,6 +206,21 @@ def proxy_check(act, maze: str, domains: dict[str, int], goals: list[int], episo
         out["domains"][name] = {"success_rate": float(np.mean([v["success_rate"] for v in per_goal.values()])),
                                 "goals": per_goal}
     return out
+
+
+@dataclass(kw_only=True)
+class MazeEvaluateConfig(RunDirArgument, EvaluationOptions):
+    """Options of ``xrobot maze evaluate`` (:func:`evaluate_maze_run`): a run directory, where to
+    evaluate it, and how (:class:`~xrobot.pipeline.options.EvaluationOptions`)."""
+
+    domain: str | None = None
+    """Domain to run on (default: the run's target)."""
+    goal: str | None = None
+    """Goal id or cell (default: the run's target goal)."""
+    aligned: bool = False
+    """The model as alignment left it (aligned.pt, before adaptation), e.g. on a proxy ``--goal``."""
+    video: int | None = option(0, metavar="N")
+    """Videos of the first N episodes (None: every episode)."""
 
 
 def evaluate_maze_run(run_dir: str | os.PathLike, domain: str | None = None, goal=None,

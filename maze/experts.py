@@ -35,9 +35,10 @@ import numpy as np
 
 from maze.envs import MazeDomainEnv, cell_center, free_cells, maze_map
 from xrobot.errors import XRobotError
+from xrobot.options import option
 
 __all__ = ["bfs_path", "cell_distances", "WaypointExpert", "AntExpert", "expert_for", "run_expert_episode", "ExpertEpisode",
-           "measure_expert", "default_walker", "DEFAULT_WALKER"]
+           "measure_expert", "ExpertCheckConfig", "default_walker", "DEFAULT_WALKER"]
 
 SWITCH_DIST = 0.1
 P_GAIN, D_GAIN = 10.0, -1.0
@@ -211,6 +212,22 @@ def run_expert_episode(env: MazeDomainEnv, task: int, seed: int, start_cell=None
         frames.append(env.render_frame())
     return ExpertEpisode(np.array(observations), np.array(actions, dtype=np.float32), np.array(native),
                          success, frames if render else None, fell=env.fell)
+
+
+@dataclass(kw_only=True)
+class ExpertCheckConfig:
+    """Options of ``xrobot maze expert`` (:func:`measure_expert` on every maze and domain named)."""
+
+    maze: str = "umaze,medium"
+    """The mazes, comma-separated."""
+    domain: str = "point,point-noinertia"
+    """The domains, comma-separated."""
+    episodes: int = 100
+    """Episodes per maze and domain, each a random goal and start."""
+    seed: int = 0
+    """Seed of the goals and starts."""
+    expert_noise: float = option(0.0, metavar="STD")
+    """DART noise on the executed action."""
 
 
 def measure_expert(maze: str, domain: str, episodes: int = 100, seed: int = 0,

@@ -39,7 +39,7 @@ from functools import lru_cache
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-__all__ = ["option", "option_methods", "field_docs", "add_options", "given_options", "non_default_options", "option_flag",
+__all__ = ["option", "option_methods", "field_docs", "add_options", "add_command", "given_options", "non_default_options", "option_flag",
            "config_differences", "config_from_dict"]
 
 _META = "xrobot.option"
@@ -196,6 +196,16 @@ def _add_positional(parser: argparse.ArgumentParser, f: dataclasses.Field, kind:
     if meta["metavar"]:
         kwargs["metavar"] = meta["metavar"]
     parser.add_argument(f.name, **kwargs)
+
+
+def add_command(subparsers, name: str, cls: type, func, **parser_kwargs) -> argparse.ArgumentParser:
+    """Add sub-command ``name`` to argparse ``subparsers``: its options are the fields of dataclass
+    ``cls`` (:func:`add_options`), and it runs ``func(args)``; ``parser_kwargs`` (``help``,
+    ``description``) go to ``add_parser``. Returns the command's parser."""
+    parser = subparsers.add_parser(name, **parser_kwargs)
+    add_options(parser, cls)
+    parser.set_defaults(func=func)
+    return parser
 
 
 def given_options(args: argparse.Namespace, cls: type) -> dict[str, Any]:

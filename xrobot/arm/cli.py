@@ -5,7 +5,8 @@
 from __future__ import annotations
 
 import xrobot.arm.tables  # noqa: F401  (the domain's tables register on import)
-from xrobot.cli import add_command, add_run_flags, command_config, print_table, run_config
+from xrobot.cli import add_no_video_flag, add_run_flags, command_config, print_table, run_config
+from xrobot.options import add_command, given_options
 
 __all__ = ["add_commands", "QUICK"]
 
@@ -30,7 +31,7 @@ def _add_collect(sub) -> None:
 def _cmd_collect(args) -> int:
     from xrobot.arm.collect import CollectConfig, collect
 
-    result = collect(CollectConfig(**command_config(args, CollectConfig)))
+    result = collect(CollectConfig(**given_options(args, CollectConfig)))
     print(result.summary())
     return 130 if result.interrupted else 0
 
@@ -68,9 +69,9 @@ def _cmd_transfer(args) -> int:
 def _add_evaluate(sub) -> None:
     from xrobot.arm.evaluate import EvaluateRunConfig
 
-    add_command(sub, "evaluate", EvaluateRunConfig, _cmd_evaluate, no_video=True,
-                help="re-evaluate a run directory's checkpoint",
-                description="Evaluate a transfer run from its directory alone.")
+    p = add_command(sub, "evaluate", EvaluateRunConfig, _cmd_evaluate, help="re-evaluate a run directory's checkpoint",
+                    description="Evaluate a transfer run from its directory alone.")
+    add_no_video_flag(p)
 
 
 def _cmd_evaluate(args) -> int:
@@ -103,7 +104,7 @@ def _cmd_diagnose(args) -> int:
     from xrobot.report import RunDir
     from xrobot.safeio import read_json
 
-    cfg = DiagnoseConfig(**command_config(args, DiagnoseConfig))
+    cfg = DiagnoseConfig(**given_options(args, DiagnoseConfig))
     fmt = lambda v, sign="+": "-" if v is None else " ".join(f"{x:{sign}.1f}" for x in v)
     print("| run | zero-shot success | target belief bias x y z (cm) | its RMSE (cm) | source floor RMSE "
           "(cm) | target action bias, first 3 components (OSC: x y z; joint: joints 1-3) |")
@@ -132,6 +133,6 @@ def _add_outcomes(sub) -> None:
 def _cmd_outcomes(args) -> int:
     from xrobot.report.outcomes import OutcomesConfig, outcome_tables
 
-    cfg = OutcomesConfig(**command_config(args, OutcomesConfig))
+    cfg = OutcomesConfig(**given_options(args, OutcomesConfig))
     print_table(outcome_tables(cfg.run_dirs), cfg.out)
     return 0

@@ -197,6 +197,8 @@ class CollectResult:
     videos: list[Path] = field(default_factory=list)
 
     def summary(self) -> str:
+        from xrobot.report.console import collection_footer
+
         lines = [f"{'task':>4} {'block (x, y)':>14} {'kept':>6} {'attempts':>8} {'expert success':>14} {'unstable':>8}"]
         for k in sorted(self.kept):
             st = self.stats.get(k, TaskStats())
@@ -204,11 +206,7 @@ class CollectResult:
             x, y = block_xy(k)
             lines.append(f"{k:>4} {f'({x:+.2f}, {y:+.2f})':>14} {self.kept[k]:>6} {st.attempts:>8} "
                          f"{rate:>14} {st.unstable:>8}")
-        sps = self.steps / self.seconds if self.seconds > 0 else 0.0
-        lines.append(f"{self.path}: {sum(self.kept.values())} demos; this run {self.steps} steps in "
-                     f"{self.seconds:.1f} s ({sps:.0f} steps/s)")
-        if self.interrupted:
-            lines.append("interrupted: every complete demo is kept; rerun the same command to resume")
+        lines += collection_footer(self.path, sum(self.kept.values()), self.steps, self.seconds, self.interrupted)
         return "\n".join(lines)
 
 

@@ -31,7 +31,7 @@ from xrobot.data.dataset import DemoArrays
 from xrobot.arm.envs.layout import ANCHOR_KEY, OBJECT_KEYS
 from xrobot.core.probe import fit_latent_probe
 from xrobot.errors import XRobotError
-from xrobot.options import option
+from xrobot.report.rundir import RunDirsArgument
 from xrobot.safeio import write_json
 
 __all__ = ["DiagnoseConfig", "NEAR_CUBE", "fit_latent_probe", "gripper_belief", "action_error", "diagnose_run",
@@ -148,11 +148,8 @@ def action_error(policy, arrays: DemoArrays, task: int) -> dict:
 
 
 @dataclass(kw_only=True)
-class DiagnoseConfig:
+class DiagnoseConfig(RunDirsArgument):
     """Options of ``xrobot diagnose`` (:func:`diagnose_run` of each run)."""
-
-    run_dirs: list[str] = option(positional=True, metavar="RUN_DIR")
-    """The run directories to diagnose."""
     demos: int = 100
     """Demos per task and robot to read."""
     steps: int = 2000

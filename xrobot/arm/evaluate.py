@@ -38,6 +38,7 @@ from xrobot.arm.envs.spec import EnvSpec
 from xrobot.errors import XRobotError
 from xrobot.options import option
 from xrobot.pipeline.options import EvaluationOptions
+from xrobot.report.rundir import RunDirArgument
 
 __all__ = ["EvalConfig", "EvaluateRunConfig", "EpisodeResult", "EvalResult", "evaluate_policy", "eval_seed", "OUTCOMES",
            "REACH_RADIUS"]
@@ -75,12 +76,10 @@ class EvalConfig(EvaluationOptions):
 
 
 @dataclass(kw_only=True)
-class EvaluateRunConfig(EvalConfig):
+class EvaluateRunConfig(RunDirArgument, EvalConfig):
     """Options of ``xrobot evaluate``: a run directory, where to evaluate it, and how
     (:class:`EvalConfig`)."""
 
-    run_dir: str = option(positional=True)
-    """The run directory (``xrobot transfer``'s ``--out``)."""
     robot: str | None = None
     """Robot to run on (default: the run's target robot)."""
     task: int | None = None

@@ -1,5 +1,6 @@
 """The process-wide choices, each made in exactly one place (the seed, the device, torch's threads), and
-the one way to freeze modules during a step."""
+the one way to freeze modules during a step, to take an optimiser step and to turn a task id into
+a batch of them."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from torch import nn
 
 from xrobot.errors import XRobotError, bad_choice
 
-__all__ = ["seed_everything", "resolve_device", "torch_threads", "frozen", "record_epoch", "gradient_step"]
+__all__ = ["seed_everything", "resolve_device", "torch_threads", "frozen", "record_epoch", "gradient_step",
+           "optimizer_step", "task_batch"]
 
 
 def seed_everything(seed: int) -> None:
@@ -89,9 +91,25 @@ def record_epoch(history: dict[str, list], row: dict, progress=None) -> None:
         progress(row)
 
 
-def gradient_step(optimizer, loss) -> float:
-    """One optimiser step on ``loss`` (gradients cleared first); returns the loss as a float."""
+def optimizer_step(optimizer, loss) -> None:
+    """One optimiser step on ``loss`` (gradients cleared first), without reading the loss back
+    (no device synchronisation)."""
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
+
+
+def gradient_step(optimizer, loss) -> float:
+    """One optimiser step on ``loss`` (gradients cleared first); returns the loss as a float."""
+    optimizer_step(optimizer, loss)
     return float(loss.detach())
+
+
+def task_batch(k: int | torch.Tensor, n: int, num_tasks: int, device: torch.device) -> torch.Tensor:
+    """Task ids of a batch of ``n``: tensor ``k`` as it is (moved to ``device``), or ``n`` copies of
+    task ``k``, which must be one of ``range(num_tasks)``."""
+    if isinstance(k, torch.Tensor):
+        return k.to(device)
+    if not 0 <= int(k) < num_tasks:
+        raise bad_choice("task", k, range(num_tasks))
+    return torch.full((n,), int(k), dtype=torch.long, device=device)

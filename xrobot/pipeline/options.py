@@ -78,7 +78,7 @@ class EvaluationOptions:
     seed: int = 0
     """Seed of the episodes' initial states (a stream separate from the demonstrations')."""
     video: int | None = option(None, metavar="N")
-    """Videos of the first N episodes; None (the default): every episode, 0: none."""
+    """Videos of the first N episodes (default: every episode; 0: none)."""
     progress: bool | str = True
     """Show progress: a bar on a terminal, a line every few episodes otherwise."""
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from typing import Callable, Sequence
 
-__all__ = ["epoch_progress", "progress_bar", "format_rows", "outcome_text"]
+__all__ = ["epoch_progress", "progress_bar", "format_rows", "outcome_text", "collection_footer"]
 
 SHOWN = ("bc_loss", "adv_loss", "disc_accuracy")
 
@@ -85,3 +85,14 @@ def outcome_text(outcomes: dict[str, int]) -> str:
     (the robot's :data:`xrobot.arm.evaluate.OUTCOMES` or the maze's :data:`maze.evaluate.OUTCOMES`),
     in their order."""
     return ", ".join(f"{n} {name}" for name, n in outcomes.items() if n) or "none"
+
+
+def collection_footer(path: object, demos: int, steps: int, seconds: float, interrupted: bool,
+                      of: str = "") -> list[str]:
+    """The last lines of a collection's summary (robot or maze): the file, its ``demos`` (``of``
+    what, e.g. " of these goals"), this run's steps and speed, and the resume hint if interrupted."""
+    sps = steps / seconds if seconds > 0 else 0.0
+    lines = [f"{path}: {demos} demos{of}; this run {steps} steps in {seconds:.1f} s ({sps:.0f} steps/s)"]
+    if interrupted:
+        lines.append("interrupted: every complete demo is kept; rerun the same command to resume")
+    return lines

@@ -28,20 +28,15 @@ from pathlib import Path
 import numpy as np
 
 from xrobot.errors import XRobotError
-from xrobot.options import option
+from xrobot.report.rundir import RunsTableOptions
 from xrobot.safeio import read_json
 
 __all__ = ["OutcomesConfig", "evaluations", "outcome_tables"]
 
 
 @dataclass(kw_only=True)
-class OutcomesConfig:
-    """Options of ``xrobot outcomes`` (:func:`outcome_tables` of the runs)."""
-
-    run_dirs: list[str] = option(positional=True, metavar="RUN_DIR")
-    """The run directories (robot or maze runs)."""
-    out: str | None = None
-    """Also write the table here (markdown)."""
+class OutcomesConfig(RunsTableOptions):
+    """Options of ``xrobot outcomes`` (:func:`outcome_tables` of the runs, robot or maze)."""
 
 
 def evaluations(run_dir: Path) -> list[tuple[str, dict]]:

@@ -4,15 +4,40 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from xrobot.options import config_differences  # re-exported: the tables use it from here
+from xrobot.options import config_differences, option  # config_differences re-exported: the tables use it from here
 from xrobot.errors import XRobotError
 from xrobot.safeio import LOCK_FILE, RunLock, read_json, write_json
 
-__all__ = ["RunDir", "config_differences"]
+__all__ = ["RunDir", "RunDirArgument", "RunDirsArgument", "RunsTableOptions", "config_differences"]
+
+
+@dataclass(kw_only=True)
+class RunDirArgument:
+    """The options of a command that reads one run directory: its positional argument."""
+
+    run_dir: str = option(positional=True)
+    """The run directory (the transfer command's ``--out``)."""
+
+
+@dataclass(kw_only=True)
+class RunDirsArgument:
+    """The options of a command that reads some run directories: its positional arguments."""
+
+    run_dirs: list[str] = option(positional=True, metavar="RUN_DIR")
+    """The run directories."""
+
+
+@dataclass(kw_only=True)
+class RunsTableOptions(RunDirsArgument):
+    """A command that prints a table of some runs (:func:`xrobot.cli.print_table`)."""
+
+    out: str | None = None
+    """Also write the table here (markdown)."""
 
 
 class RunDir:

@@ -17,12 +17,54 @@ from pathlib import Path
 from typing import Any
 
 from xrobot.errors import XRobotError, bad_choice
+from xrobot.options import option
 from xrobot.safeio import DamagedFileError, check_out_path, read_json
 from xrobot.table.spec import Family, Table, Variant, get_family
 
-__all__ = ["Cell", "TableRun", "plan_table", "run_table", "BACKENDS"]
+__all__ = ["TableConfig", "Cell", "TableRun", "plan_table", "run_table", "BACKENDS"]
 
 BACKENDS = ("local", "ray")
+
+
+@dataclass(kw_only=True)
+class TableConfig:
+    """Options of ``xrobot table`` (:func:`plan_table`, then :func:`run_table`)."""
+
+    name: str = option(positional=True, metavar="NAME")
+    """The table to run, one of those the description lists."""
+    protocol: str = "cpu"
+    """``paper``, ``cpu`` (this machine's reduced scale), ``quick`` (a smoke test) or, for the
+    robot, ``100-demos`` or ``150-demos``."""
+    seeds: str | None = None
+    """Seeds, e.g. ``0-3`` (default: the protocol's)."""
+    targets: str | None = None
+    """Target tasks or goals, e.g. ``0,4,8`` (default: the protocol's)."""
+    settings: str | None = None
+    """Maze tables: the settings to run, e.g. ``O,OA,D``."""
+    mazes: str | None = None
+    """Maze tables: the mazes to run, e.g. ``umaze``."""
+    controller: str | None = None
+    """Robot tables with a row per controller (robots): ``osc`` or ``joint``."""
+    pairs: str | None = option(None, metavar="SRC:TGT,...")
+    """Robot tables with a row per robot pair (robots): only these ordered pairs, e.g. ``Panda:IIWA``."""
+    out: str | None = None
+    """Where the cells and the tables go (default ``runs/tables/NAME_PROTOCOL``, with --controller
+    ``runs/tables/NAME-CONTROLLER_PROTOCOL``)."""
+    data_dir: str | None = None
+    """Demo files' directory (default: each family's)."""
+    device: str = "auto"
+    """``auto``, ``cpu`` or ``cuda`` (on Ray, a cuda cell asks for one GPU)."""
+    backend: str = "local"
+    """``local`` (processes on this machine) or ``ray``."""
+    address: str | None = None
+    """Ray cluster address (default: a local Ray for this table)."""
+    jobs: int = 1
+    """Cells at a time."""
+    variants: str | None = option(None, metavar="LABELS")
+    """Run only these columns' cells, comma-separated labels as the table prints them (the table
+    still reports every finished cell)."""
+    report_only: bool = False
+    """Run nothing: tabulate the finished cells."""
 
 
 @dataclass

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from xrobot.methods.gama.configuration_gama import ACTIVATIONS, SOURCE, TARGET, GamaConfig
+from xrobot.core.runtime import task_batch
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["GamaModel", "LEAKY_SLOPE"]
@@ -94,11 +95,7 @@ class GamaModel(nn.Module):
                 "num_tasks": self.num_tasks}
 
     def _tasks(self, k: int | torch.Tensor, n: int, device: torch.device) -> torch.Tensor:
-        if isinstance(k, torch.Tensor):
-            return k.to(device)
-        if not 0 <= int(k) < self.num_tasks:
-            raise bad_choice("task", k, range(self.num_tasks))
-        return torch.full((n,), int(k), dtype=torch.long, device=device)
+        return task_batch(k, n, self.num_tasks, device)
 
     # -- the functions of the method --
     def f(self, s_y: torch.Tensor) -> torch.Tensor:

@@ -15,9 +15,8 @@ import torch
 import torch.nn.functional as F
 
 from xrobot.core.data import DomainData, check_domain_data
-from xrobot.core.runtime import resolve_device, seed_everything
+from xrobot.core.runtime import frozen, optimizer_step, resolve_device, seed_everything
 from xrobot.core.sampling import IndexStream, steps_per_epoch
-from xrobot.core.runtime import frozen
 from xrobot.methods.gama.configuration_gama import GEN_LOSSES, PHASES, SOURCE, TARGET, GamaConfig
 from xrobot.methods.gama.modeling_gama import GamaModel
 from xrobot.errors import XRobotError, bad_choice
@@ -174,9 +173,7 @@ def fit_dynamics(model: GamaModel, tgt_proxy: DomainData, cfg: GamaConfig | None
     def step() -> torch.Tensor:
         i = torch.from_numpy(stream.next()).to(device)
         loss = F.mse_loss(model.predict_next(s[i], a[i]), s2[i])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        optimizer_step(opt, loss)
         return torch.stack([loss.detach(), F.mse_loss(s[i], s2[i])])
 
     with frozen(model.state_map, model.action_map, model.policy_net, model.discriminator):
@@ -199,9 +196,7 @@ def _bc_policy(model: GamaModel, data: DomainData, cfg: GamaConfig, phase: str, 
     def step() -> torch.Tensor:
         i = torch.from_numpy(stream.next()).to(device)
         loss = F.mse_loss(model.policy(s[i], k[i]), a[i])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        optimizer_step(opt, loss)
         return loss.detach().unsqueeze(0)
 
     with frozen(model.state_map, model.action_map, model.dynamics, model.discriminator):
@@ -277,18 +272,14 @@ def align_maps(model: GamaModel, src_proxy: DomainData, tgt_proxy: DomainData,
         d_loss = (F.binary_cross_entropy_with_logits(real_logits, ones)
                   + F.binary_cross_entropy_with_logits(fake_logits, zeros))
         accuracy = ((real_logits > 0).float().mean() + (fake_logits < 0).float().mean()) / 2
-        disc_opt.zero_grad(set_to_none=True)
-        d_loss.backward()
-        disc_opt.step()
+        optimizer_step(disc_opt, d_loss)
 
         # 2. maps: imitate the target's proxy demos through the source policy, fool D
         bc = F.mse_loss(a_y, ta[j])
         with frozen(model.discriminator):
             gen = _gen_loss(model.discriminate(fs, fa, fs2, tk[j]), cfg.gen_loss)
             loss = bc + cfg.lam * gen if cfg.lam > 0 else bc
-        map_opt.zero_grad(set_to_none=True)
-        loss.backward()
-        map_opt.step()
+        optimizer_step(map_opt, loss)
         return torch.stack([bc.detach(), gen.detach(), d_loss.detach(), accuracy])
 
     # pi_x and T_y are fixed functions here: gradients flow through them to f and g only.

@@ -22,6 +22,7 @@ import torch
 from torch import nn
 
 from xrobot.methods.latent.configuration_latent import AlignConfig
+from xrobot.core.runtime import task_batch
 from xrobot.errors import XRobotError, bad_choice
 
 __all__ = ["LatentPolicyModel", "StateEncoder", "CommonPolicy", "ActionDecoder",
@@ -272,11 +273,7 @@ class LatentPolicyModel(nn.Module):
             raise XRobotError(f"domain {dom} states have {self.state_dims[dom]} features, got {s.shape[-1]}{hint}")
 
     def _tasks(self, k: int | torch.Tensor, n: int, device: torch.device) -> torch.Tensor:
-        if isinstance(k, torch.Tensor):
-            return k.to(device)
-        if not 0 <= int(k) < self.num_tasks:
-            raise bad_choice("task", k, range(self.num_tasks))
-        return torch.full((n,), int(k), dtype=torch.long, device=device)
+        return task_batch(k, n, self.num_tasks, device)
 
     def _per_domain(self, fn: Callable[[int, slice | torch.Tensor], torch.Tensor], d: Domain,
                     n: int, x: torch.Tensor | None = None) -> torch.Tensor:
