@@ -241,3 +241,38 @@ def test_a_positional_list_takes_one_or_more_values(capsys):
     with pytest.raises(SystemExit):
         p.parse_args(["--steps", "5"])
     assert "the following arguments are required: RUN_DIR" in capsys.readouterr().err
+
+
+def _leaf_parsers(parser: argparse.ArgumentParser, prefix: str = ""):
+    """(command, parser) of every command under ``parser`` (``maze collect`` under ``maze``)."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield prefix.strip(), parser
+    for action in subs:
+        for name, sub in action.choices.items():
+            yield from _leaf_parsers(sub, f"{prefix} {name}")
+
+
+def test_every_command_takes_its_options_from_one_config():
+    """No hand-written flag: every argument of every ``xrobot`` command is a field of the config
+    class it was generated from (its flag or positional name, with the field's docstring as help),
+    beside the transfer commands' run flags (``--recipe``, ``--quick``) and ``--no-video``."""
+    from xrobot.cli import build_parser
+    from xrobot.options import option_flag
+
+    extras = {"-h", "--recipe", "--quick", "--no-video"}
+    commands = dict(_leaf_parsers(build_parser()))
+    assert {"collect", "transfer", "evaluate", "diagnose", "outcomes", "table", "export", "maze collect",
+            "maze transfer", "maze evaluate", "maze diagnose", "maze proxy-check", "maze expert"} <= set(commands)
+    for name, parser in commands.items():
+        cls = getattr(parser, "options_class", None)
+        assert cls is not None, f"`xrobot {name}` is not generated from a config class"
+        docs = field_docs(cls)
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for action in parser._actions:
+            if set(action.option_strings) & extras:
+                continue
+            assert action.dest in fields, f"`xrobot {name}`: {action.option_strings or action.dest} is no field of {cls.__name__}"
+            f = fields[action.dest]
+            assert action.option_strings in ([option_flag(f)], []), (name, action.option_strings)
+            assert docs.get(f.name) and action.help, f"`xrobot {name}`: {f.name} has no help"

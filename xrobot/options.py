@@ -205,6 +205,7 @@ def add_command(subparsers, name: str, cls: type, func, **parser_kwargs) -> argp
     parser = subparsers.add_parser(name, **parser_kwargs)
     add_options(parser, cls)
     parser.set_defaults(func=func)
+    parser.options_class = cls  # what the command's options are (tests/test_options.py reads it)
     return parser
 
 
