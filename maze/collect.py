@@ -54,9 +54,8 @@ from xrobot.errors import MAX_COUNT, MAX_SEED, XRobotError, bad_choice, check_in
 from xrobot.options import option
 
 __all__ = ["SCALES", "DEFAULT_ACTION_NOISE", "default_action_noise", "demos_per_goal", "MazeCollectConfig",
-           "MazeCollectCommand",
-           "MazeCollectResult", "collect", "collect_setting", "default_demo_path", "episode_seed", "domain_layout",
-           "env_args", "check_demo_file"]
+           "MazeCollectCommand", "MazeCollectResult", "collect", "collect_setting", "default_demo_path", "episode_seed",
+           "domain_layout", "env_args", "check_demo_file"]
 
 SCALES = ("paper", "small", "tiny")
 #: Default DART action noise of each agent's expert (``maze.experts.run_expert_episode``). The
