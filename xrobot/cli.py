@@ -14,13 +14,30 @@ import sys
 from xrobot.errors import XRobotError
 from xrobot.interrupt import terminate_as_interrupt
 
-__all__ = ["main", "build_parser", "CommandParser", "add_run_flags", "run_config", "print_table"]
+__all__ = ["main", "build_parser", "CommandParser", "add_no_video_flag", "command_config", "add_run_flags",
+           "run_config", "print_table"]
 
 
 def _setup_runtime() -> None:
     # Headless off-screen rendering; EGL works on CPU with Mesa's software driver.
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+def add_no_video_flag(p) -> None:
+    """``--no-video``: as ``--video 0`` (read back by :func:`command_config`)."""
+    p.add_argument("--no-video", action="store_true", help="record no video (as --video 0)")
+
+
+def command_config(args, config_cls: type) -> dict:
+    """The fields of ``config_cls`` the user typed (:func:`xrobot.options.given_options`), with
+    ``--no-video`` as ``video=0``."""
+    from xrobot.options import given_options
+
+    given = given_options(args, config_cls)
+    if getattr(args, "no_video", False):
+        given["video"] = 0
+    return given
 
 
 def add_run_flags(p, quick: dict, recipes: dict) -> None:
@@ -31,19 +48,16 @@ def add_run_flags(p, quick: dict, recipes: dict) -> None:
                         + "; ".join(f"{r.name}: {r.summary}" for r in recipes.values()) + " (default default)")
     p.add_argument("--quick", action="store_true",
                    help="small values for a first run: " + ", ".join(f"{k}={v}" for k, v in quick.items()))
-    p.add_argument("--no-video", action="store_true", help="record no video (as --video 0)")
+    add_no_video_flag(p)
 
 
 def run_config(args, config_cls, quick: dict, recipes: dict):
     """A transfer command's config: the field defaults, then the recipe's values, then ``--quick``'s,
     then the flags the user typed."""
-    from xrobot.options import given_options
     from xrobot.pipeline.recipes import apply_recipe
 
-    given = given_options(args, config_cls)
-    if args.no_video:
-        given["video"] = 0
-    return apply_recipe(config_cls, recipes, args.recipe, given, quick if args.quick else None)
+    return apply_recipe(config_cls, recipes, args.recipe, command_config(args, config_cls),
+                        quick if args.quick else None)
 
 
 class CommandParser(argparse.ArgumentParser):

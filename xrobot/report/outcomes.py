@@ -22,14 +22,21 @@ Evaluations made before the measures existed are skipped, and counted.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from xrobot.errors import XRobotError
+from xrobot.report.rundir import RunsTableOptions
 from xrobot.safeio import read_json
 
-__all__ = ["evaluations", "outcome_tables"]
+__all__ = ["OutcomesConfig", "evaluations", "outcome_tables"]
+
+
+@dataclass(kw_only=True)
+class OutcomesConfig(RunsTableOptions):
+    """Options of ``xrobot outcomes`` (:func:`outcome_tables` of the runs, robot or maze)."""
 
 
 def evaluations(run_dir: Path) -> list[tuple[str, dict]]:
