@@ -90,9 +90,11 @@ def training_progress() -> TrainingProgress:
 def load_script(name: str):
     """``scripts/<name>.py`` as a module (scripts are not a package)."""
     import importlib.util
+    import sys
     from pathlib import Path
 
     spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # a dataclass in the script looks its module up there
     spec.loader.exec_module(mod)
     return mod

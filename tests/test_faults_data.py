@@ -585,7 +585,9 @@ def test_the_gym_envs_refuse_options_contradicting_their_id_and_non_finite_actio
 
 def test_kill_9_of_a_table_leaves_no_cell_running(tmp_path):
     """``kill -9`` of a table's own process (no handler runs): its cells get SIGTERM from the
-    kernel (PR_SET_PDEATHSIG), stop as an interrupted run does, and none runs on as an orphan."""
+    kernel (PR_SET_PDEATHSIG), stop as an interrupted run does, and none runs on as an orphan;
+    none prints a traceback for the table it can no longer tell (found by scripts/kill_soak.py
+    --table: each cell's last word to its dead table was a BrokenPipeError)."""
     import os
     import signal
     import time
@@ -594,7 +596,9 @@ def test_kill_9_of_a_table_leaves_no_cell_running(tmp_path):
 
     if not sys.platform.startswith("linux"):
         pytest.skip("the parent-death signal is Linux's")
-    table, started = start_slow_table(tmp_path)
+    log = tmp_path / "stderr.log"
+    with open(log, "w") as err:
+        table, started = start_slow_table(tmp_path, stderr=err)
     assert len(started) == 2
     table.send_signal(signal.SIGKILL)
     table.wait(timeout=30)
@@ -609,6 +613,7 @@ def test_kill_9_of_a_table_leaves_no_cell_running(tmp_path):
         time.sleep(0.2)
     assert not alive, f"cells {sorted(alive)} outlived their killed table"
     assert sorted(int(p.name.split("-")[1]) for p in tmp_path.glob("interrupted-*")) == started
+    assert "Traceback" not in log.read_text(), log.read_text()[-1500:]
 
 
 def test_a_run_killed_mid_write_keeps_a_whole_status_and_reruns(tmp_path, monkeypatch):

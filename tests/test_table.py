@@ -197,16 +197,17 @@ if __name__ == "__main__":  # the spawned workers import this file again
 '''
 
 
-def start_slow_table(tmp_path):
-    """A two-jobs table of slow fake cells in a process of its own (``DRIVER``), once two of its
-    cells have started (or two minutes have passed): the process and the cells that started."""
+def start_slow_table(tmp_path, stderr=None):
+    """A two-jobs table of slow fake cells in a process of its own (``DRIVER``; its and its cells'
+    stderr into ``stderr``), once two of its cells have started (or two minutes have passed): the
+    process and the cells that started."""
     import subprocess
     import sys
     import time
 
     (tmp_path / "slow_family.py").write_text(SLOW_FAMILY)
     (tmp_path / "driver.py").write_text(DRIVER)
-    table = subprocess.Popen([sys.executable, str(tmp_path / "driver.py"), str(tmp_path)])
+    table = subprocess.Popen([sys.executable, str(tmp_path / "driver.py"), str(tmp_path)], stderr=stderr)
     deadline = time.time() + 120
     while len(list(tmp_path.glob("started-*"))) < 2 and time.time() < deadline and table.poll() is None:
         time.sleep(0.2)

@@ -189,11 +189,15 @@ def _cell_process(conn, family: str, module: str, cfg, parent: int | None = None
     signal.signal(signal.SIGTERM, terminate_as_interrupt)
     _die_with_parent(parent)
     try:
-        conn.send(("done", _cell_job(family, module, cfg)))
+        outcome = ("done", _cell_job(family, module, cfg))
     except KeyboardInterrupt:
-        conn.send(("interrupted", None))
+        outcome = ("interrupted", None)
     except Exception as e:  # reported as the cell's failure; the other cells go on
-        conn.send(("failed", f"{type(e).__name__}: {e}"))
+        outcome = ("failed", f"{type(e).__name__}: {e}")
+    try:
+        conn.send(outcome)
+    except OSError:  # the table died (kill -9): nobody to tell; its rerun reads the run directory
+        pass
     finally:
         conn.close()
 
