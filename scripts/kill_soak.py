@@ -23,7 +23,8 @@ complete is ever lost: a fault soak (seconds per run on the maze's point domain)
 
 After every kill of every soak, no process the killed command started may stay running (each start
 is tagged in its environment, so its descendants are found wherever they were re-parented), and
-its stderr shows no traceback. ``--skip-collect`` leaves out soaks 1-3 to run only the others.
+its stderr shows no traceback but a dependency's known one (:data:`FOREIGN_TRACEBACKS`).
+``--skip-collect`` leaves out soaks 1-3 to run only the others.
 
 Prints one line per kill and a summary; exits 1 if any check failed. Run from the repository:
 ``python scripts/kill_soak.py --kills 20 --work /tmp/soak``.
@@ -36,6 +37,7 @@ import csv
 import errno
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -52,6 +54,11 @@ TAG = "XROBOT_KILL_SOAK_TAG"
 #: How long a killed command's descendants have to end by themselves: a table's cells get SIGTERM
 #: when it dies and save what they have (the table's own grace for them is 60 s).
 ORPHAN_WAIT_S = 90.0
+#: A traceback a kill cuts out of a dependency's helper, not ours: on import, pyGLFW (imported by
+#: gymnasium's MuJoCo envs) starts ``python -c`` to probe a library, which reads the library's path
+#: from its stdin and meets EOF if its parent is killed within those milliseconds; it then exits.
+FOREIGN_TRACEBACKS = (re.compile(r'Traceback \(most recent call last\):\n  File "<string>", line \d+, in <module>\n'
+                                 r'EOFError: EOF when reading a line\n?'),)
 
 
 def _collect_cmd(data_dir: Path, goals: str, episodes: int) -> list[str]:
@@ -170,10 +177,18 @@ def kill_at_random(cmd: list[str], seconds: float, rng: np.random.Generator, log
             except ProcessLookupError:
                 pass
     if log is not None:
-        text = log.read_text(errors="replace")
-        if "Traceback (most recent call last)" in text:
-            killed.traceback = " | ".join(text.strip().splitlines()[-3:])[-300:]
+        killed.traceback = our_traceback(log.read_text(errors="replace"))
     return killed
+
+
+def our_traceback(stderr: str) -> str:
+    """The end of the last traceback in ``stderr`` that is not one of :data:`FOREIGN_TRACEBACKS`
+    (three lines joined by `` | ``), or ``""``."""
+    for known in FOREIGN_TRACEBACKS:
+        stderr = known.sub("", stderr)
+    if "Traceback (most recent call last)" not in stderr:
+        return ""
+    return " | ".join(stderr.strip().splitlines()[-3:])[-300:]
 
 
 def _same_weights(a: Path, b: Path) -> bool:

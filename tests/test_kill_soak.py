@@ -98,3 +98,15 @@ def test_a_cut_or_different_table_file_is_a_fault(tmp_path, damage):
     else:
         bad = _table(tmp_path / "bad", md="# T\n")
     assert soak.table_outputs_fault(bad, ref) is not None
+
+
+GLFW_PROBE = 'Traceback (most recent call last):\n  File "<string>", line 28, in <module>\nEOFError: EOF when reading a line\n'
+OURS = ('Traceback (most recent call last):\n  File "xrobot/table/run.py", line 194, in _cell_process\n'
+        '    conn.send(("interrupted", None))\nBrokenPipeError: [Errno 32] Broken pipe\n')
+
+
+def test_a_traceback_counts_unless_it_is_a_dependencys_known_helper_cut_off_by_the_kill():
+    assert soak.our_traceback("") == soak.our_traceback("collecting...\n") == ""
+    assert soak.our_traceback("collecting...\n" + GLFW_PROBE) == ""  # pyGLFW's probe, met EOF
+    assert soak.our_traceback(GLFW_PROBE + OURS).endswith("BrokenPipeError: [Errno 32] Broken pipe")
+    assert soak.our_traceback(OURS.replace("BrokenPipeError: [Errno 32] Broken pipe", "EOFError: EOF when reading a line"))
