@@ -188,7 +188,7 @@ for _table in (
           (Variant("ours-s lam=0", {"method": "ours-s", "lam": 0.0}), Variant("ours-s lam=0.5", {"method": "ours-s", "lam": 0.5}),
            Variant("ours-s mmd", {"method": "ours-s", "align_loss": "mmd"}),
            Variant("ours-s mmd + cube relative", {"method": "ours-s", "align_loss": "mmd", "cube_state": "relative"}),
-           Variant("target oracle (the target robot's own target demos), mmd + cube relative",
+           Variant("target oracle (mmd + cube relative)",
                    {"method": "target-oracle", "align_loss": "mmd", "cube_state": "relative"}),
            Variant("gama", {"method": "gama"}),
            Variant("ours-s lam=0 + state and motion anchors", {"method": "ours-s", "lam": 0.0, "anchor_weight": 1.0,
