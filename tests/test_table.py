@@ -233,3 +233,12 @@ def test_a_killed_local_table_interrupts_its_running_cells_and_starts_no_more(tm
         except ProcessLookupError:
             continue
         raise AssertionError(f"worker {pid} outlived its table")
+
+
+def test_variants_names_labels_that_hold_commas_whole():
+    from xrobot.table.cli import variant_labels
+
+    labels = ["ours-s", "ours, both anchors, lam=0", "gama"]
+    assert variant_labels("ours, both anchors, lam=0", labels) == ["ours, both anchors, lam=0"]
+    assert variant_labels("gama,ours,both anchors,lam=0, ours-s", labels) == ["gama", "ours, both anchors, lam=0", "ours-s"]
+    assert variant_labels("ours, magic", labels) == ["ours", "magic"]  # refused later, naming the labels

@@ -105,7 +105,7 @@ def _cmd_table(args) -> int:
                      out, cfg.device, cfg.data_dir, rows)
     try:
         run_table(run, cfg.backend, cfg.jobs, cfg.address, cfg.report_only,
-                  None if cfg.variants is None else [v.strip() for v in cfg.variants.split(",")])
+                  None if cfg.variants is None else variant_labels(cfg.variants, [c.variant.label for c in run.cells]))
     except KeyboardInterrupt:
         write_table(run, sys.argv[2:] if len(sys.argv) > 2 else None)
         raise
@@ -114,3 +114,22 @@ def _cmd_table(args) -> int:
     print(f"table: {path} (and {path.with_name('cells.csv')}, {path.with_name('table.html')})")
     missing = sum(c.metrics is None for c in run.cells)
     return 1 if missing and not cfg.report_only and any(c.error for c in run.cells) else 0
+
+
+def variant_labels(text: str, labels: list[str]) -> list[str]:
+    """The labels ``--variants`` names: comma-separated, where a label that itself holds commas
+    (``ours, both anchors, lam=0``) is named whole; a name that is no label is kept as typed, for
+    the table to refuse with the valid choices."""
+    norm = lambda name: ",".join(part.strip() for part in name.split(","))
+    known = {norm(label): label for label in labels}
+    parts, out, i = [part.strip() for part in text.split(",")], [], 0
+    while i < len(parts):
+        for j in range(len(parts), i, -1):  # the longest run of parts that is one label
+            if ",".join(parts[i:j]) in known:
+                out.append(known[",".join(parts[i:j])])
+                i = j
+                break
+        else:
+            out.append(parts[i])
+            i += 1
+    return out
