@@ -121,11 +121,13 @@ def test_run_names_differ_for_every_option_that_changes_the_result():
 
 
 def test_registry_names_methods_and_refuses_unknown_ones():
+    import xrobot.arm.transfer  # noqa: F401  (the robot domain registers its own method, retarget, after the built-ins)
     from xrobot.methods import get_method, method_names
 
-    assert method_names() == ("ours", "ours-s", "gama", "shared-features", "cca", "cond", "ifo", "xirl", "target-oracle")
+    assert method_names() == ("ours", "ours-s", "gama", "shared-features", "cca", "cond", "ifo", "xirl", "target-oracle",
+                              "retarget")
     assert get_method("ours") is get_method("ours-s")
-    with pytest.raises(XRobotError, match=r"^unknown method 'dail'; valid choices: ours, ours-s, gama, shared-features, cca, cond, ifo, xirl, target-oracle$"):
+    with pytest.raises(XRobotError, match=r"^unknown method 'dail'; valid choices: ours, ours-s, gama, shared-features, cca, cond, ifo, xirl, target-oracle, retarget$"):
         get_method("dail")
 
 

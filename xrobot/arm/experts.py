@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ExpertParams", "LiftExpert", "PHASES", "ROBOT_PARAMS"]
+__all__ = ["ExpertParams", "LiftExpert", "PHASES", "ROBOT_PARAMS", "joint_speed_per_action"]
 
 PHASES = ("approach", "descend", "grasp", "lift", "hold")
 OPEN, CLOSE = -1.0, 1.0
@@ -186,8 +186,7 @@ class _JointIK:
         self.dof_idx = np.array([model.jnt_dofadr[j] for j in joints])
         ctrl = robot.part_controllers["right"]
         self.dt = 1.0 / float(ctrl.control_freq)
-        kp, kd = np.asarray(ctrl.kp, float), np.asarray(ctrl.kd, float)
-        self.vel_per_action = np.abs(ctrl.output_max) * kp / (kd + kp * self.dt / 2.0)
+        self.vel_per_action = joint_speed_per_action(ctrl)
         # every joint but the arm's at a fixed, in-range value: the grip site depends on the arm only
         q = model.qpos0.copy()
         for j in range(model.njnt):
@@ -228,6 +227,14 @@ class _JointIK:
         action = vel[self.dof_idx] / self.vel_per_action
         peak = np.max(np.abs(action))
         return action / peak if peak > 1.0 else action
+
+
+def joint_speed_per_action(ctrl) -> np.ndarray:
+    """Per joint, the settled joint speed (rad/s) that a JOINT_POSITION action of 1 holds, for
+    robosuite controller ``ctrl``: ``output_max kp / (kd + kp T / 2)`` (see :class:`_JointIK`)."""
+    dt = 1.0 / float(ctrl.control_freq)
+    kp, kd = np.asarray(ctrl.kp, float), np.asarray(ctrl.kd, float)
+    return np.abs(ctrl.output_max) * kp / (kd + kp * dt / 2.0)
 
 
 def _undamped_robotiq85(env, gripper) -> bool:

@@ -190,6 +190,7 @@ for _table in (
            Variant("ours-s mmd + cube relative", {"method": "ours-s", "align_loss": "mmd", "cube_state": "relative"}),
            Variant("target oracle (the target robot's own target demos), mmd + cube relative",
                    {"method": "target-oracle", "align_loss": "mmd", "cube_state": "relative"}),
+           Variant("kinematic retargeting", {"method": "retarget", "cube_state": "full"}),
            Variant("gama", {"method": "gama"}),
            Variant("ours-s lam=0 + state and motion anchors", {"method": "ours-s", "lam": 0.0, "anchor_weight": 1.0,
                                                                 "motion_anchor_weight": 1.0}),

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+import xrobot.arm.retarget.method_retarget  # noqa: F401  (the robot domain's own method registers: retarget)
 from xrobot.arm.envs.layout import CUBE_STATES
 from xrobot.arm.envs.robots import MODEL_VERSION, NO_EXPERT_ROBOTS, SUPPORTED_ROBOTS, check_controller, check_robot
 from xrobot.arm.envs.tasks import NUM_TASKS, check_task

@@ -40,7 +40,7 @@ from xrobot.errors import XRobotError, bad_choice
 from xrobot.options import config_from_dict
 
 __all__ = ["SharedFeatureConfig", "SharedFeatureModel", "LoadedSharedFeatures", "SHARED_FEATURES_KIND",
-           "POSITION_KEY", "GRIPPER_KEY", "FEATURES", "gripper_opening_map", "feature_map",
+           "POSITION_KEY", "GRIPPER_KEY", "FEATURES", "gripper_rest_poses", "gripper_opening_map", "feature_map",
            "train_shared_features", "save_shared_features", "load_shared_features"]
 
 SHARED_FEATURES_KIND = "xrobot.baselines.shared_features"  # the stored name, kept from before the move
@@ -111,13 +111,12 @@ class SharedFeatureConfig:
         return config_from_dict(cls, data)
 
 
-def gripper_opening_map(gripper_qpos: np.ndarray, gripper_command: np.ndarray,
-                        episode_starts: np.ndarray) -> tuple[np.ndarray, float]:
-    """``(w, c)`` with ``opening = gripper_qpos @ w + c``: 1 where the fingers rest under the open
-    command (the median pose over the demos' steps commanded open, ``gripper_command < 0`` as in
-    robosuite), 0 where they hold the block (the median pose over each demo's last steps), averaged
-    over the finger joints that move between the two. Rest poses rather than joint limits: a
-    robot's fingers may start elsewhere (the Sawyer's start at their limit and settle half-way)."""
+def gripper_rest_poses(gripper_qpos: np.ndarray, gripper_command: np.ndarray,
+                       episode_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(open_pose, held_pose)``: the finger joints' median pose over the demos' steps commanded
+    open (``gripper_command < 0``, as in robosuite), and over each demo's last steps, where the
+    fingers hold the lifted block. Rest poses rather than joint limits: a robot's fingers may start
+    elsewhere (the Sawyer's start at their limit and settle half-way)."""
     q = np.asarray(gripper_qpos, dtype=np.float64)
     command = np.asarray(gripper_command, dtype=np.float64)
     starts = np.asarray(episode_starts, dtype=np.int64)
@@ -128,7 +127,15 @@ def gripper_opening_map(gripper_qpos: np.ndarray, gripper_command: np.ndarray,
         raise XRobotError("gripper calibration: no demo step commands the gripper open")
     ends = np.append(starts[1:], len(q))
     last = np.concatenate([np.arange(max(s, e - _HOLD_STEPS), e) for s, e in zip(starts, ends)])
-    open_pose, held_pose = np.median(q[command < 0], 0), np.median(q[last], 0)
+    return np.median(q[command < 0], 0), np.median(q[last], 0)
+
+
+def gripper_opening_map(gripper_qpos: np.ndarray, gripper_command: np.ndarray,
+                        episode_starts: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(w, c)`` with ``opening = gripper_qpos @ w + c``: 1 at the fingers' open rest pose, 0 where
+    they hold the block (:func:`gripper_rest_poses`), averaged over the finger joints that move
+    between the two."""
+    open_pose, held_pose = gripper_rest_poses(gripper_qpos, gripper_command, episode_starts)
     travel = open_pose - held_pose
     moving = np.abs(travel) > 1e-6
     if not moving.any():
