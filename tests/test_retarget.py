@@ -259,27 +259,3 @@ def test_retargeting_runs_end_to_end_and_its_checkpoint_alone_rebuilds_it(tmp_pa
     again = evaluate_run(cfg.out, episodes=1, video=0, seed=cfg.seed, progress=False, write=False)
     first = metrics["evaluation"]["episodes"][0]
     assert (again.episodes[0].length, again.episodes[0].closest_approach) == (first["length"], first["closest_approach"])
-
-
-def test_joint_speeds_are_fitted_on_settled_steps_only():
-    """Synthetic demos whose joints move ``k * a`` per step once an action has been held for two
-    steps, and half that in the two steps after a change (the controller's lag): the fit finds
-    ``k`` per joint, across episodes and angle wrapping; a joint never commanded gets 0."""
-    from xrobot.arm.retarget.modeling_retarget import joint_steps
-
-    k = np.array([0.008, 0.006, 0.0])
-    rng = np.random.default_rng(0)
-    angles, actions, starts = [], [], []
-    for episode in range(3):
-        starts.append(len(angles))
-        q = np.array([3.1, -1.0, 0.2])  # joint 0 wraps past pi
-        for segment in range(4):
-            a = np.append(rng.uniform(-1, 1, 2), 0.0)
-            for i in range(6):
-                angles.append(np.angle(np.exp(1j * q)))
-                actions.append(a)
-                q = q + k * a * (0.5 if i < 2 else 1.0)
-    fitted = joint_steps(np.array(angles), np.array(actions), np.array(starts))
-    np.testing.assert_allclose(fitted, k, atol=1e-12)
-    with pytest.raises(XRobotError, match="holds its action"):
-        joint_steps(np.zeros((3, 2)), np.array([[0, 0], [1, 1], [0, 0]]), np.array([0]))

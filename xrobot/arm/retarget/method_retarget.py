@@ -60,9 +60,7 @@ class RetargetMethod(Method):
         return SharedFeatureConfig(**options).validate()
 
     def train(self, training) -> Trained:
-        import numpy as np
-
-        from xrobot.arm.retarget.modeling_retarget import LoadedRetarget, SourcePolicyModel, joint_steps, save_retarget
+        from xrobot.arm.retarget.modeling_retarget import LoadedRetarget, SourcePolicyModel, save_retarget
         from xrobot.methods.shared_features import train_shared_features
         from xrobot.methods.shared_features.modeling_shared_features import GRIPPER_KEY, gripper_rest_poses
 
@@ -78,18 +76,10 @@ class RetargetMethod(Method):
                                   t.settings, [len(p[0]) for p in poses])
         for d, (open_pose, held_pose) in enumerate(poses):
             model.set_gripper(d, open_pose, held_pose)
-        # and each robot's joint speed per action (the velocity model), from the same demos
-        steps = []
-        for d, (arr, lay) in enumerate(((raw.src_proxy, layouts[0]), (raw.tgt_proxy, layouts[1]))):
-            where = lay.slices()
-            angles = np.arctan2(arr.states[:, where["robot0_joint_pos_sin"]], arr.states[:, where["robot0_joint_pos_cos"]])
-            steps.append(joint_steps(angles, arr.actions[:, :-1], arr.episode_starts))
-            model.set_joint_step(d, steps[-1])
         start = time.time()
         hist = train_shared_features(model, data.src_target, t.settings, progress=t.progress("source joint BC"))
         t.finish("bc", {"seconds": time.time() - start, "history": hist,
-                        "gripper": [{"open": o.tolist(), "held": h.tolist()} for o, h in poses],
-                        "joint_step_per_action": [s.tolist() for s in steps]})
+                        "gripper": [{"open": o.tolist(), "held": h.tolist()} for o, h in poses]})
         return Trained(model, save_retarget, LoadedRetarget)
 
     def load(self, payload: dict, path: Any, device: str):

@@ -8,8 +8,7 @@ here with the identity as the feature map) and its config
 robot's gripper calibration (the finger joints open at rest and holding the block), so that the
 checkpoint alone rebuilds the policy; the robots' kinematic models are rebuilt from the
 checkpoint's ``env_args`` the first time the policy acts on the target robot
-(:mod:`xrobot.arm.retarget.shadow`), and so is each robot's joint speed per action, measured on its
-own demos (:func:`joint_steps`), which the retargeting's velocity model uses.
+(:mod:`xrobot.arm.retarget.shadow`).
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ from xrobot.core.data import Normalizer
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.methods.shared_features.modeling_shared_features import SharedFeatureConfig
 
-__all__ = ["RETARGET_KIND", "SourcePolicyModel", "LoadedRetarget", "joint_steps", "save_retarget", "load_retarget",
+__all__ = ["RETARGET_KIND", "SourcePolicyModel", "LoadedRetarget", "save_retarget", "load_retarget",
            "load_retarget_payload"]
 
 RETARGET_KIND = "xrobot.arm.retarget"
@@ -37,8 +36,8 @@ SOURCE = 0  # the domain id of the source robot (xrobot.arm.transfer)
 
 
 class SourcePolicyModel(nn.Module):
-    """``pi(s_src)``: the source robot's joint policy, and both robots' gripper and joint speed
-    calibrations as buffers (``gripper_open{d}``, ``gripper_held{d}``, ``joint_step{d}``). The interface
+    """``pi(s_src)``: the source robot's joint policy, and both robots' gripper calibrations as
+    buffers (``gripper_open{d}``, ``gripper_held{d}``). The interface
     :class:`~xrobot.core.checkpoint.LoadedPolicy` and the shared-feature trainer use:
     ``model(s_normalised, domain, task)``, ``model.features``, ``model.policy``; it acts on the
     source robot only (the target's actions are the retargeting's, :class:`LoadedRetarget`)."""
@@ -52,8 +51,6 @@ class SourcePolicyModel(nn.Module):
         for d, g in enumerate(self.gripper_dims):
             self.register_buffer(f"gripper_open{d}", torch.zeros(g, dtype=torch.float64))
             self.register_buffer(f"gripper_held{d}", torch.zeros(g, dtype=torch.float64))
-            # the arm's joints: every action component but the gripper's (the last)
-            self.register_buffer(f"joint_step{d}", torch.zeros(action_dims[d] - 1, dtype=torch.float64))
         act = {"relu": nn.ReLU, "mish": nn.Mish}[cfg.activation]
         layers: list[nn.Module] = []
         width = state_dims[SOURCE]
@@ -77,13 +74,6 @@ class SourcePolicyModel(nn.Module):
     def gripper(self, domain: int) -> tuple[np.ndarray, np.ndarray]:
         return (getattr(self, f"gripper_open{domain}").cpu().numpy(),
                 getattr(self, f"gripper_held{domain}").cpu().numpy())
-
-    def set_joint_step(self, domain: int, step: np.ndarray) -> None:
-        getattr(self, f"joint_step{domain}").copy_(torch.as_tensor(step, dtype=torch.float64))
-
-    def joint_step(self, domain: int) -> np.ndarray:
-        """Per arm joint, radians per control step at a held action of 1 (:func:`joint_steps`)."""
-        return getattr(self, f"joint_step{domain}").cpu().numpy()
 
     def features(self, s: torch.Tensor, domain: int) -> torch.Tensor:
         if int(domain) != SOURCE:
@@ -123,11 +113,8 @@ class LoadedRetarget(LoadedPolicy):
                 if key not in m:
                     raise XRobotError(f"a retargeting policy needs its run's {key!r} in the checkpoint's meta")
             src, tgt = m["src"], m["tgt"]
-            arms = [ArmModel.build(m["env_args"][src]), ArmModel.build(m["env_args"][tgt])]
-            for d, arm in enumerate(arms):
-                arm.calibrate_speed(self.model.joint_step(d))
             self._retargeter = Retargeter(
-                *arms,
+                ArmModel.build(m["env_args"][src]), ArmModel.build(m["env_args"][tgt]),
                 StateLayout.from_json(m["state_layouts"][src]), StateLayout.from_json(m["state_layouts"][tgt]),
                 GripperCalibration(*self.model.gripper(0)), GripperCalibration(*self.model.gripper(1)))
         return self._retargeter
@@ -145,39 +132,6 @@ class LoadedRetarget(LoadedPolicy):
         r = self.retargeter()
         source_action = super().act(r.shadow_state(state), SOURCE, task)
         return r.target_action(source_action).astype(np.float32)
-
-
-#: Joint-space change of a held action (per component) below which a step counts as settled.
-STEADY_ACTION = 0.02
-
-
-def joint_steps(joint_angles: np.ndarray, actions: np.ndarray, episode_starts: np.ndarray) -> np.ndarray:
-    """Per arm joint, the radians one control step moves at a held action of 1, fitted on a
-    robot's own demos (``joint_angles`` ``[N, n]``, the arm's ``actions`` ``[N, n]``): least squares
-    of the next step's joint change on the action, over the steps whose action has been held for
-    two steps (the controller's 2-3 step lag settled). The JOINT_POSITION model's settled speed
-    (:func:`xrobot.arm.experts.joint_speed_per_action`) is the same for every joint; measured, the
-    joints' own damping makes it 0.13-0.16 rad/s where the model says 0.162 (Sawyer and UR5e). 0
-    for a joint no settled step moves."""
-    q = np.asarray(joint_angles, dtype=np.float64)
-    a = np.asarray(actions, dtype=np.float64)
-    if q.shape != a.shape or q.ndim != 2:
-        raise XRobotError(f"joint speed calibration needs joint angles and actions of one shape [N, n], got "
-                          f"{q.shape} and {a.shape}")
-    n = len(q)
-    first = np.zeros(n, dtype=bool)
-    first[np.asarray(episode_starts, dtype=np.int64)] = True
-    # rows t with t-2, t-1, t, t+1 in one episode and the action held since t-2
-    ok = np.zeros(n, dtype=bool)
-    ok[2:-1] = ~(first[1:-2] | first[2:-1] | first[3:])
-    held = np.zeros(n, dtype=bool)
-    held[2:] = (np.abs(a[2:] - a[1:-1]).max(1) < STEADY_ACTION) & (np.abs(a[1:-1] - a[:-2]).max(1) < STEADY_ACTION)
-    rows = np.flatnonzero(ok & held)
-    if len(rows) == 0:
-        raise XRobotError("joint speed calibration: no demo step holds its action for two steps")
-    dq = np.angle(np.exp(1j * (q[rows + 1] - q[rows])))  # wrapped to (-pi, pi]
-    power = (a[rows] ** 2).sum(0)
-    return np.where(power > 0, (dq * a[rows]).sum(0) / np.where(power > 0, power, 1.0), 0.0)
 
 
 def save_retarget(path: str | Path, model: SourcePolicyModel, cfg: SharedFeatureConfig,

@@ -19,9 +19,8 @@ Per control step, from the target robot's flat state alone (:meth:`Retargeter.sh
    demos) on the source's fingers; the cube's blocks are copied (``gripper_to_cube_pos`` from the
    shadow's own grip site);
 4. the source policy's action then moves the shadow by the JOINT_POSITION controller's velocity
-   model (an action is in effect a joint velocity: :func:`xrobot.arm.experts.joint_speed_per_action`,
-   or each joint's speed per action measured on the robot's own demos,
-   :meth:`ArmModel.calibrate_speed`), and the target follows the shadow's new grip-site pose (the shadow's motion over the
+   model (:func:`xrobot.arm.experts.joint_speed_per_action`: an action is in effect a joint
+   velocity), and the target follows the shadow's new grip-site pose (the shadow's motion over the
    step, applied to the target's grip site, with the joint expert's orientation servo towards the
    grip's orientation at the episode's start: the source's demos hold their orientation, so a tilt
    left by the target's tracking must not reach the source policy) by one mink differential-IK step
@@ -117,14 +116,6 @@ class ArmModel:
             raise XRobotError(f"kinematic retargeting follows joint-position commands: --controller joint, "
                               f"got --controller {spec.controller}")
         return cls(make_env(spec))
-
-    def calibrate_speed(self, step_per_action: np.ndarray) -> None:
-        """Use measured joint steps per unit action (rad per control step) as the velocity model,
-        where measured (> 0); the controller's model elsewhere."""
-        step = np.asarray(step_per_action, dtype=np.float64)
-        if step.shape != (self.n,):
-            raise XRobotError(f"{self.robot}: a joint speed per arm joint ({self.n}), got {step.shape}")
-        self.vel_per_action = np.where(step > 0, step / self.dt, self.vel_per_action)
 
     @property
     def n(self) -> int:
