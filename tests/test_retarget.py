@@ -136,6 +136,9 @@ def test_the_velocity_model_and_one_ik_step_invert_each_other(arms):
         back = r.target_action(action)
         np.testing.assert_allclose(back[:6], action[:6], atol=0.03)
         assert back[6] == action[6]
+    ur = arms["UR5e"][0]  # the velocity model stops at the joint limits
+    np.testing.assert_allclose(ur.advance(ur.range[1] - 1e-3, np.ones(6)), ur.range[1])
+    np.testing.assert_allclose(ur.advance(np.zeros(6), np.full(6, 0.5)), 0.5 * ur.vel_per_action * ur.dt)
     sawyer_env = arms["Sawyer"][1]
     sawyer_layout = _layout(sawyer_env, sawyer_env.reset(seed=0))
     r = _retargeter(arms, "Sawyer", "UR5e", {"Sawyer": sawyer_layout, "UR5e": ur_layout})

@@ -92,6 +92,7 @@ class ArmModel:
                 a = model.jnt_qposadr[j]
                 q[a] = np.clip(q[a], *model.jnt_range[j])
         self.q_fixed = q
+        self.range = model.jnt_range[joints].T.copy()  # [2, n]: the arm's joint limits
         self.home = np.asarray(robot.robot_model.init_qpos, dtype=np.float64).copy()
         self.config = mink.Configuration(model, q)
         self.site_id = model.site(EEF_SITE).id
@@ -184,8 +185,9 @@ class ArmModel:
         return action / peak if peak > 1.0 else action
 
     def advance(self, q_arm: np.ndarray, action: np.ndarray) -> np.ndarray:
-        """Where ``action`` (the arm part) moves the joints in one control period by the velocity model."""
-        return np.asarray(q_arm) + np.asarray(action) * self.vel_per_action * self.dt
+        """Where ``action`` (the arm part) moves the joints in one control period by the velocity
+        model, stopped at the joint limits."""
+        return np.clip(np.asarray(q_arm) + np.asarray(action) * self.vel_per_action * self.dt, *self.range)
 
 
 @dataclass
@@ -224,13 +226,11 @@ class Retargeter:
     def __init__(self, source: ArmModel, target: ArmModel, source_layout: StateLayout,
                  target_layout: StateLayout, source_gripper: GripperCalibration,
                  target_gripper: GripperCalibration):
-        missing = [k for k in SHADOW_KEYS if k not in source_layout.keys]
-        extra = [k for k in source_layout.keys if k not in SHADOW_KEYS]
+        extra = [k for k in source_layout.keys if k not in SHADOW_KEYS]  # (a block it lacks: not built)
         if extra or [k for k in TARGET_KEYS if k not in target_layout.keys]:
             raise XRobotError(f"kinematic retargeting builds the source state {list(SHADOW_KEYS)} from a target "
                               f"state with {list(TARGET_KEYS)} (--cube-state full); got source blocks "
                               f"{list(source_layout.keys)}, target blocks {list(target_layout.keys)}")
-        del missing  # blocks the source layout lacks are simply not built
         self.src, self.tgt = source, target
         self.src_layout, self.tgt_layout = source_layout, target_layout
         self.src_slices, self.tgt_slices = source_layout.slices(), target_layout.slices()
