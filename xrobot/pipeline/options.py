@@ -26,7 +26,9 @@ class TrainingOptions:
     """``ours`` (the decoder sees the latent action), ``ours-s`` (the decoder also sees the state) or
     ``gama`` (the GAMA baseline: direct state and action maps between the domains) or, on the robot,
     ``shared-features`` (a calibration baseline: BC on the grip site's position and the gripper's
-    opening, run on the target robot with no alignment) or, on the maze, the paper's other
+    opening, run on the target robot with no alignment) or ``retarget`` (kinematic retargeting under
+    joint control, a calibration row: the source robot's BC drives a shadow of it kept in step
+    with the target robot by IK) or, on the maze, the paper's other
     baselines: ``cca``, ``ifo`` (adapted by DDPG in the target domain), ``xirl`` (SAC; setting O)
     and ``cond`` (a Transformer conditioned on the target task's source demo; zero-shot)."""
     lam: float = 0.5
