@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ExpertParams", "LiftExpert", "PHASES", "ROBOT_PARAMS", "joint_speed_per_action"]
+__all__ = ["ArmJoints", "ExpertParams", "LiftExpert", "PHASES", "ROBOT_PARAMS", "arm_joints", "joint_speed_per_action"]
 
 PHASES = ("approach", "descend", "grasp", "lift", "hold")
 OPEN, CLOSE = -1.0, 1.0
@@ -175,27 +175,14 @@ class _JointIK:
 
     def __init__(self, env, params: ExpertParams):
         import mink
-        import mujoco
 
         self.env = env
         self.p = params
         model = env.sim.model._model
-        robot = env.robots[0]
-        joints = [model.joint(j).id for j in robot.robot_model.joints]
-        self.qpos_idx = np.array([model.jnt_qposadr[j] for j in joints])
-        self.dof_idx = np.array([model.jnt_dofadr[j] for j in joints])
-        ctrl = robot.part_controllers["right"]
-        self.dt = 1.0 / float(ctrl.control_freq)
-        self.vel_per_action = joint_speed_per_action(ctrl)
-        # every joint but the arm's at a fixed, in-range value: the grip site depends on the arm only
-        q = model.qpos0.copy()
-        for j in range(model.njnt):
-            if model.jnt_limited[j] and model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE,
-                                                                 mujoco.mjtJoint.mjJNT_SLIDE):
-                a = model.jnt_qposadr[j]
-                q[a] = np.clip(q[a], *model.jnt_range[j])
-        self.q_fixed = q
-        self.config = mink.Configuration(model, q)
+        arm = arm_joints(env)
+        self.qpos_idx, self.dof_idx, self.dt = arm.qpos_idx, arm.dof_idx, arm.dt
+        self.vel_per_action, self.q_fixed = arm.vel_per_action, arm.q_fixed
+        self.config = mink.Configuration(model, self.q_fixed)
         self.site = "gripper0_right_grip_site"
         self.task = mink.FrameTask(self.site, "site", position_cost=1.0, orientation_cost=1.0)
         posture_cost = np.zeros(model.nv)
@@ -227,6 +214,42 @@ class _JointIK:
         action = vel[self.dof_idx] / self.vel_per_action
         peak = np.max(np.abs(action))
         return action / peak if peak > 1.0 else action
+
+
+@dataclass(frozen=True)
+class ArmJoints:
+    """Where one robot's arm sits in its env's MuJoCo model, for joint-space IK on it."""
+
+    qpos_idx: np.ndarray
+    """The arm joints' indices into ``qpos``."""
+    dof_idx: np.ndarray
+    """The arm joints' indices into ``qvel`` (the IK's velocity vector)."""
+    dt: float
+    """The controller's period (s)."""
+    vel_per_action: np.ndarray
+    """Per arm joint, the settled speed a JOINT_POSITION action of 1 holds (:func:`joint_speed_per_action`)."""
+    q_fixed: np.ndarray
+    """A full ``qpos`` with every limited joint clipped into its range: the values the other joints
+    (gripper, cube) are pinned to, since the grip site depends on the arm only and an out-of-range
+    joint would trigger mink's joint-limit handling."""
+
+
+def arm_joints(env) -> ArmJoints:
+    """The arm of ``env``'s robot (robosuite single-arm env, controller ``right``)."""
+    import mujoco
+
+    model = env.sim.model._model
+    robot = env.robots[0]
+    joints = [model.joint(j).id for j in robot.robot_model.joints]
+    ctrl = robot.part_controllers["right"]
+    q = model.qpos0.copy()
+    for j in range(model.njnt):
+        if model.jnt_limited[j] and model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            a = model.jnt_qposadr[j]
+            q[a] = np.clip(q[a], *model.jnt_range[j])
+    return ArmJoints(qpos_idx=np.array([model.jnt_qposadr[j] for j in joints]),
+                     dof_idx=np.array([model.jnt_dofadr[j] for j in joints]),
+                     dt=1.0 / float(ctrl.control_freq), vel_per_action=joint_speed_per_action(ctrl), q_fixed=q)
 
 
 def joint_speed_per_action(ctrl) -> np.ndarray:

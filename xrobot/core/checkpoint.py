@@ -82,7 +82,10 @@ class LoadedPolicy:
 def write_payload(path: str | Path, kind: str, version: int, model, cfg, normalizers: list[Normalizer],
                   meta: dict[str, Any] | None) -> Path:
     """Write a self-contained checkpoint of plain data (loads with ``weights_only=True``):
-    ``kind`` and ``version`` say which format it is; the model is rebuilt from ``dims`` + config."""
+    ``kind`` and ``version`` say which format it is; the model is rebuilt from ``dims`` + config,
+    so a config whose architecture is not the model's is refused before anything is written."""
+    cfg.validate()
+    cfg.check_architecture(model.cfg)
     try:
         meta_json = json.dumps(meta or {}, sort_keys=True)
     except TypeError as err:
@@ -120,9 +123,10 @@ def read_payload(path: str | Path) -> dict:
 
 
 def restore(payload: dict, kind: str, version: int, config_cls, model_cls, loaded_cls,
-            path: str | Path = "<payload>", device: str | torch.device = "cpu"):
+            path: str | Path = "<payload>", device: str | torch.device = "cpu", extra_dims: tuple[str, ...] = ()):
     """Rebuild ``loaded_cls(model, cfg, normalizers, meta, device)`` from a checkpoint payload
-    written by :func:`write_payload` with this ``kind``, refusing another format version."""
+    written by :func:`write_payload` with this ``kind``, refusing another format version.
+    ``extra_dims``: the names of ``model.dims()`` entries the model takes after its config."""
     if payload.get("kind") != kind:
         raise XRobotError(f"{str(path)!r} is not a {kind} checkpoint (kind {payload.get('kind')!r})")
     have = payload.get("format_version")
@@ -134,7 +138,8 @@ def restore(payload: dict, kind: str, version: int, config_cls, model_cls, loade
     # Built on the meta device: no wasted random init (and the caller's RNG state is untouched);
     # the stored tensors are then assigned as the parameters. Strict: names and shapes must match.
     with torch.device("meta"):
-        model = model_cls(dims["state_dims"], dims["action_dims"], dims["num_tasks"], cfg)
+        model = model_cls(dims["state_dims"], dims["action_dims"], dims["num_tasks"], cfg,
+                          *(dims[k] for k in extra_dims))
     model.load_state_dict(payload["model_state"], assign=True)
     normalizers = [Normalizer.from_state_dict(n) for n in payload["normalizers"]]
     return loaded_cls(model, cfg, normalizers, json.loads(payload["meta_json"]), device)

@@ -14,8 +14,9 @@ import time
 from typing import Any
 
 from xrobot.errors import XRobotError
-from xrobot.methods.base import Method, Trained, budget_overrides
+from xrobot.methods.base import Trained
 from xrobot.methods.registry import register_method
+from xrobot.methods.shared_features.method_shared_features import SharedFeaturesMethod
 
 __all__ = ["RetargetMethod"]
 
@@ -23,12 +24,11 @@ __all__ = ["RetargetMethod"]
 CUBE_STATE = "full"
 
 
-class RetargetMethod(Method):
-    """The source robot's BC policy, retargeted kinematically to the target robot."""
+class RetargetMethod(SharedFeaturesMethod):
+    """The source robot's BC policy, retargeted kinematically to the target robot; its training
+    budget is the shared-feature baseline's (the preset's common policy for both phases' epochs)."""
 
     names = ("retarget",)
-    shared_options = frozenset({"preset", "align_epochs", "adapt_epochs", "max_steps_per_epoch", "min_steps_per_epoch",
-                                "lr", "batch_size", "width"})
 
     @property
     def checkpoint_kind(self) -> str:
@@ -36,12 +36,7 @@ class RetargetMethod(Method):
 
         return RETARGET_KIND
 
-    def training_config(self, cfg: Any, domain: Any, **overrides: Any):
-        """The preset's common policy (layers, width, activation, learning rate, batch), trained for
-        as many epochs as the latent method's two phases together, as the shared-feature baseline."""
-        from xrobot.methods.latent import AlignConfig
-        from xrobot.methods.shared_features import SharedFeatureConfig
-
+    def check_run(self, cfg: Any) -> None:
         if getattr(cfg, "controller", None) is None:
             raise XRobotError(f"--method {cfg.method} retargets between two robots' models: it runs on the robot "
                               f"(xrobot transfer), not on this domain")
@@ -51,13 +46,6 @@ class RetargetMethod(Method):
         if cfg.cube_state != CUBE_STATE:
             raise XRobotError(f"--method {cfg.method} copies the cube's pose from the target's state to the "
                               f"shadow's: --cube-state {CUBE_STATE}, got --cube-state {cfg.cube_state}")
-        preset = AlignConfig.preset(cfg.preset or domain.default_preset, **budget_overrides(cfg)).validate()
-        options = dict(hidden=preset.hidden, layers=preset.policy_layers, activation=preset.activation, lr=preset.lr,
-                       batch_size=preset.batch_size, epochs=preset.align_epochs + preset.adapt_epochs,
-                       max_steps_per_epoch=cfg.max_steps_per_epoch, min_steps_per_epoch=cfg.min_steps_per_epoch,
-                       seed=cfg.seed, device=cfg.device)
-        options.update(overrides)
-        return SharedFeatureConfig(**options).validate()
 
     def train(self, training) -> Trained:
         from xrobot.arm.retarget.modeling_retarget import LoadedRetarget, SourcePolicyModel, save_retarget

@@ -14,7 +14,6 @@ checkpoint's ``env_args`` the first time the policy acts on the target robot
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from xrobot.core.checkpoint import LoadedPolicy, read_payload, write_payload
+from xrobot.core.checkpoint import LoadedPolicy, read_payload, restore, write_payload
 from xrobot.core.data import Normalizer
 from xrobot.errors import XRobotError, bad_choice
 from xrobot.methods.shared_features.modeling_shared_features import SharedFeatureConfig
@@ -137,27 +136,14 @@ class LoadedRetarget(LoadedPolicy):
 def save_retarget(path: str | Path, model: SourcePolicyModel, cfg: SharedFeatureConfig,
                   normalizers: list[Normalizer], meta: dict[str, Any] | None = None) -> Path:
     """Write a self-contained checkpoint (the gripper calibrations travel as buffers)."""
-    cfg.validate()
-    cfg.check_architecture(model.cfg)
     return write_payload(path, RETARGET_KIND, _FORMAT_VERSION, model, cfg, normalizers, meta)
 
 
 def load_retarget_payload(payload: dict, path: str | Path = "<payload>",
                           device: str | torch.device = "cpu") -> LoadedRetarget:
     """:func:`xrobot.core.checkpoint.restore` for this kind, whose model also needs its gripper sizes."""
-    if payload.get("kind") != RETARGET_KIND:
-        raise XRobotError(f"{str(path)!r} is not a {RETARGET_KIND} checkpoint (kind {payload.get('kind')!r})")
-    if payload.get("format_version") != _FORMAT_VERSION:
-        raise XRobotError(f"checkpoint {str(path)!r} has format version {payload.get('format_version')}, this "
-                          f"xrobot reads format version {_FORMAT_VERSION}")
-    cfg = SharedFeatureConfig.from_dict(payload["config"]).validate()
-    dims = payload["dims"]
-    with torch.device("meta"):  # no wasted initialisation; the stored tensors become the parameters
-        model = SourcePolicyModel(dims["state_dims"], dims["action_dims"], dims["num_tasks"], cfg,
-                                  dims["gripper_dims"])
-    model.load_state_dict(payload["model_state"], assign=True)
-    normalizers = [Normalizer.from_state_dict(n) for n in payload["normalizers"]]
-    return LoadedRetarget(model, cfg, normalizers, json.loads(payload["meta_json"]), device)
+    return restore(payload, RETARGET_KIND, _FORMAT_VERSION, SharedFeatureConfig, SourcePolicyModel, LoadedRetarget,
+                   path, device, extra_dims=("gripper_dims",))
 
 
 def load_retarget(path: str | Path, device: str | torch.device = "cpu") -> LoadedRetarget:

@@ -45,7 +45,7 @@ import numpy as np
 
 from xrobot.arm.envs.init_pose import ArmIK
 from xrobot.arm.envs.spec import EEF_SITE
-from xrobot.arm.experts import ExpertParams, joint_speed_per_action
+from xrobot.arm.experts import ExpertParams, arm_joints
 from xrobot.data.layout import StateLayout
 from xrobot.errors import XRobotError
 
@@ -81,20 +81,12 @@ class ArmModel:
         robot = env.robots[0]
         self.robot = robot.name
         joints = [model.joint(j).id for j in robot.robot_model.joints]
-        self.qpos_idx = np.array([model.jnt_qposadr[j] for j in joints])
-        self.dof_idx = np.array([model.jnt_dofadr[j] for j in joints])
-        ctrl = robot.part_controllers["right"]
-        self.dt = 1.0 / float(ctrl.control_freq)
-        self.vel_per_action = joint_speed_per_action(ctrl)
-        q = model.qpos0.copy()
-        for j in range(model.njnt):
-            if model.jnt_limited[j] and model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
-                a = model.jnt_qposadr[j]
-                q[a] = np.clip(q[a], *model.jnt_range[j])
-        self.q_fixed = q
+        arm = arm_joints(env)
+        self.qpos_idx, self.dof_idx, self.dt = arm.qpos_idx, arm.dof_idx, arm.dt
+        self.vel_per_action, self.q_fixed = arm.vel_per_action, arm.q_fixed
         self.range = model.jnt_range[joints].T.copy()  # [2, n]: the arm's joint limits
         self.home = np.asarray(robot.robot_model.init_qpos, dtype=np.float64).copy()
-        self.config = mink.Configuration(model, q)
+        self.config = mink.Configuration(model, self.q_fixed)
         self.site_id = model.site(EEF_SITE).id
         self.hand_id = model.body(robot.robot_model.eef_name["right"]).id  # robosuite's eef_quat body
         self.task = mink.FrameTask(EEF_SITE, "site", position_cost=1.0, orientation_cost=1.0)

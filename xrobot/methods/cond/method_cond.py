@@ -65,7 +65,6 @@ class CondMethod(Method):
     def save(self, path, model, cfg, normalizers, meta=None):
         from xrobot.core.checkpoint import write_payload
 
-        cfg.validate()
         return write_payload(path, COND_KIND, 1, model, cfg, normalizers, meta)
 
     def load(self, payload: dict, path, device: str):

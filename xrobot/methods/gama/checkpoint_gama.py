@@ -50,8 +50,6 @@ def save_gama(path: str | Path, model: GamaModel, cfg: GamaConfig, normalizers: 
     Plain data only (loads with ``torch.load(weights_only=True)``); ``kind`` is
     :data:`GAMA_KIND` so :func:`xrobot.methods.load_policy` can tell it from the method's.
     """
-    cfg.validate()
-    cfg.check_architecture(model.cfg)
     _check_normalizers(model, normalizers)
     return write_payload(path, GAMA_KIND, GAMA_FORMAT_VERSION, model, cfg, normalizers, meta)
 

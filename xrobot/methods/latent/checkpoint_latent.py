@@ -34,8 +34,6 @@ def save_checkpoint(path: str | Path, model: LatentPolicyModel, cfg: AlignConfig
 
     ``meta`` must be JSON-serialisable (env metadata, robot names, target task, run info...).
     """
-    cfg.validate()
-    cfg.check_architecture(model.cfg)  # the file rebuilds the network from cfg
     if len(normalizers) != model.num_domains:
         raise XRobotError(f"need one normaliser per domain ({model.num_domains}), "
                           f"got {len(normalizers)}")

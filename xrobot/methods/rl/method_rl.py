@@ -130,7 +130,6 @@ class RLBaselineMethod(Method):
     def save(self, path, model, cfg, normalizers, meta=None):
         from xrobot.core.checkpoint import write_payload
 
-        cfg.validate()
         return write_payload(path, self.checkpoint_kind, 1, model, cfg, normalizers, meta)
 
     def load(self, payload: dict, path: Any, device: str):

@@ -28,6 +28,15 @@ class SharedFeaturesMethod(Method):
 
         return SHARED_FEATURES_KIND
 
+    def check_run(self, cfg: Any) -> None:
+        """Refuse a run this method cannot serve (a one-line error naming the flag)."""
+        if getattr(cfg, "controller", None) is None:
+            raise XRobotError(f"--method {cfg.method} reads the robots' grip site and gripper: it runs on "
+                              f"the robot (xrobot transfer), not on this domain")
+        if cfg.controller != "osc":
+            raise XRobotError(f"--method {cfg.method} runs one command on both robots: --controller osc, "
+                              f"got --controller {cfg.controller}")
+
     def training_config(self, cfg: Any, domain: Any, **overrides: Any):
         """The preset's common policy (layers, width, activation, learning rate, batch), trained for
         as many epochs as the method's two phases together (alignment + adaptation), so the
@@ -35,12 +44,7 @@ class SharedFeaturesMethod(Method):
         from xrobot.methods.latent import AlignConfig
         from xrobot.methods.shared_features.modeling_shared_features import SharedFeatureConfig
 
-        if getattr(cfg, "controller", None) is None:
-            raise XRobotError(f"--method {cfg.method} reads the robots' grip site and gripper: it runs on "
-                              f"the robot (xrobot transfer), not on this domain")
-        if cfg.controller != "osc":
-            raise XRobotError(f"--method {cfg.method} runs one command on both robots: --controller osc, "
-                              f"got --controller {cfg.controller}")
+        self.check_run(cfg)
         preset = AlignConfig.preset(cfg.preset or domain.default_preset, **budget_overrides(cfg)).validate()
         options = dict(hidden=preset.hidden, layers=preset.policy_layers, activation=preset.activation, lr=preset.lr,
                        batch_size=preset.batch_size, epochs=preset.align_epochs + preset.adapt_epochs,

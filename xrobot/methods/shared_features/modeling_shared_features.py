@@ -272,8 +272,6 @@ def train_shared_features(model: SharedFeatureModel, source: DomainData, cfg: Sh
 def save_shared_features(path: str | Path, model: SharedFeatureModel, cfg: SharedFeatureConfig,
                          normalizers: list[Normalizer], meta: dict[str, Any] | None = None) -> Path:
     """Write a self-contained checkpoint (the feature maps travel as buffers of the model)."""
-    cfg.validate()
-    cfg.check_architecture(model.cfg)
     return write_payload(path, SHARED_FEATURES_KIND, _FORMAT_VERSION, model, cfg, normalizers, meta)
 
 
