@@ -64,9 +64,13 @@ def test_no_flag_runs_the_default_recipe_and_paper_the_papers(monkeypatch):
     assert (paper.recipe, paper.method, paper.adv_form, paper.demos, paper.lam) == ("paper", "ours-s", "probability", 600, 2.0)
     assert paper.recipe_overrides == ["lam"] and paper.out.startswith("runs/Sawyer-UR5e_paper_task4_seed0_")
     # no shared command under joint control: the default recipe is the best measured there, ours-s
-    # with the MMD term at the scale it was chosen at, and none of the anchors
-    assert (joint.method, joint.align_loss, joint.lam, joint.action_anchor_weight, joint.motion_anchor_weight,
-            joint.anchor_weight, joint.demos, joint.align_epochs) == ("ours-s", "mmd", 0.5, 0.0, 0.0, 0.0, 100, 25)
+    # with the MMD term and the cube relative to the grip site, at the scale it was chosen at, and
+    # none of the anchors
+    assert (joint.method, joint.align_loss, joint.lam, joint.cube_state, joint.action_anchor_weight,
+            joint.motion_anchor_weight, joint.anchor_weight, joint.demos, joint.align_epochs) == \
+        ("ours-s", "mmd", 0.5, "relative", 0.0, 0.0, 0.0, 100, 25)
+    # the OSC default's state is the robot's alone (its shared features transfer without the cube)
+    assert best.cube_state == "none"
 
 
 def test_bad_training_options_fail_before_anything_is_written(tmp_path):
