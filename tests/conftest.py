@@ -98,3 +98,28 @@ def load_script(name: str):
     sys.modules[name] = mod  # a dataclass in the script looks its module up there
     spec.loader.exec_module(mod)
     return mod
+
+
+def weights(model) -> dict:
+    """A copy of a torch module's parameters and buffers, by name."""
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def assert_exact_round_trip(live, loaded, model, cfg, meta, states_per_domain, task: int, dims: tuple):
+    """A reloaded checkpoint is the live policy: the same config, meta and sizes ``(state_dims,
+    action_dims, num_tasks)``, the weights bit for bit, and the same actions on every domain's
+    states, batched and one at a time. Returns the last domain's (scaled) states."""
+    import torch
+
+    assert loaded.config == cfg and loaded.meta == meta
+    assert (loaded.state_dims, loaded.action_dims, loaded.num_tasks) == dims
+    w0, w1 = weights(model), weights(loaded.model)
+    assert w0.keys() == w1.keys() and all(torch.equal(w0[k], w1[k]) for k in w0)
+    for d, states in enumerate(states_per_domain):
+        raw = states[:7] * 3 + 1
+        out = loaded.act(raw, d, task)
+        assert np.array_equal(out, live.act(raw, d, task))
+        single = loaded.act(raw[0], d, task)
+        assert single.shape == (out.shape[1],) and single.dtype == np.float32
+        assert np.array_equal(single, loaded.act(raw[:1], d, task)[0])  # same batch size: same bits
+    return raw

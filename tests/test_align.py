@@ -28,6 +28,7 @@ from xrobot.core.checkpoint import LoadedPolicy
 from xrobot.core.runtime import resolve_device, seed_everything
 from xrobot.methods.latent.losses import adversarial_loss, discriminator_loss
 from xrobot.errors import XRobotError
+from conftest import assert_exact_round_trip, weights
 
 
 
@@ -188,10 +189,6 @@ def trained_tiny(cfg: AlignConfig, domains=None) -> tuple[LatentPolicyModel, dic
     model = LatentPolicyModel([d.state_dim for d in domains], [d.action_dim for d in domains], 4,
                               cfg)
     return model, align(model, domains, cfg)
-
-
-def weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
-    return {k: v.detach().clone() for k, v in model.state_dict().items()}
 
 
 def test_adapt_trains_only_the_policy():
@@ -665,16 +662,7 @@ def test_checkpoint_round_trip_is_exact(tmp_path):
     live = LoadedPolicy(model, cfg, norms, meta)
     path = save_checkpoint(tmp_path / "run" / "model.pt", model, cfg, norms, meta)
     loaded = load_checkpoint(path)
-    assert loaded.config == cfg and loaded.meta == meta
-    assert loaded.state_dims == [4, 5] and loaded.action_dims == [2, 3] and loaded.num_tasks == 4
-    w0, w1 = weights(model), weights(loaded.model)
-    assert all(torch.equal(w0[k], w1[k]) for k in w0)
-    for d in (0, 1):
-        raw = domains[d].states[:7] * 3 + 1
-        assert np.array_equal(loaded.act(raw, d, 2), live.act(raw, d, 2))
-        single = loaded.act(raw[0], d, 2)
-        assert single.shape == (domains[d].action_dim,) and single.dtype == np.float32
-        assert np.array_equal(single, loaded.act(raw[:1], d, 2)[0])
+    raw = assert_exact_round_trip(live, loaded, model, cfg, meta, [d.states for d in domains], 2, ([4, 5], [2, 3], 4))
     with pytest.raises(XRobotError, match="task"):
         loaded.act(raw, 0, 9)
     with pytest.raises(XRobotError, match="expects states"):

@@ -27,6 +27,7 @@ from xrobot.methods.gama import (GAMA_FORMAT_VERSION, PHASES, GamaConfig, GamaMo
                                  per_phase_progress, phase_records, save_gama, train_gama, transitions)
 from xrobot.methods import checkpoint_kind, load_policy
 from xrobot.errors import XRobotError
+from conftest import assert_exact_round_trip, weights
 
 
 # tiny networks train fastest on one thread (fixture in conftest.py)
@@ -202,10 +203,6 @@ def tiny_cfg(**kw) -> GamaConfig:
     return GamaConfig(**{**base, **kw})
 
 
-def weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
-    return {k: v.detach().clone() for k, v in model.state_dict().items()}
-
-
 def test_each_phase_trains_only_its_networks():
     src, tgt, src_target = tiny_domains()
     cfg = tiny_cfg()
@@ -303,18 +300,10 @@ def test_save_load_round_trip_is_exact_and_load_policy_dispatches(tmp_path):
     live = LoadedGama(model, cfg, norms, meta)
     path = save_gama(tmp_path / "run" / "checkpoint.pt", model, cfg, norms, meta)
     loaded = load_gama(path)
-    assert loaded.config == cfg and loaded.meta == meta
-    assert loaded.state_dims == [4, 5] and loaded.action_dims == [2, 3] and loaded.num_tasks == 4
-    w0, w1 = weights(model), weights(loaded.model)
-    assert w0.keys() == w1.keys() and all(torch.equal(w0[k], w1[k]) for k in w0)
+    raw = assert_exact_round_trip(live, loaded, model, cfg, meta, [src.states, tgt.states], 3, ([4, 5], [2, 3], 4))
     for d, data in ((0, src), (1, tgt)):
-        raw = data.states[:7] * 3 + 1
-        out = loaded.act(raw, d, 3)
-        assert np.array_equal(out, live.act(raw, d, 3))
+        out = loaded.act(data.states[:7] * 3 + 1, d, 3)
         assert out.shape == (7, data.action_dim) and np.abs(out).max() <= 1
-        single = loaded.act(raw[0], d, 3)
-        assert single.shape == (data.action_dim,) and single.dtype == np.float32
-        assert np.array_equal(single, loaded.act(raw[:1], d, 3)[0])  # same batch size: same bits
     # domain 1 is g(pi_x(f(s))), domain 0 is pi_x(s), both after normalisation
     s1 = torch.from_numpy(norms[1].normalize(tgt.states[:5]))
     with torch.no_grad():
