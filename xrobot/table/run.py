@@ -173,8 +173,10 @@ def run_table(run: TableRun, backend: str = "local", jobs: int = 1, address: str
     if todo:
         write_table_manifest(run)
         lock.acquire()  # one table per directory (each cell also locks its own run directory)
-        complete = sum(c.state == "complete" for c in run.cells)
-        print(f"{complete} of {len(run.cells)} cells complete; running {len(todo)}"
+        # counted over the columns asked for (--variants), not the whole table's
+        asked = [c for c in run.cells if variants is None or c.variant.label in variants]
+        complete = sum(c.state == "complete" for c in asked)
+        print(f"{complete} of {len(asked)} cells complete; running {len(todo)}"
               f"{' (of the variants ' + ', '.join(variants) + ')' if variants else ''} on {backend} ({jobs} at a time)",
               file=sys.stderr, flush=True)
         run.family.prepare_data([c.config for c in todo], jobs)
