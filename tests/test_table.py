@@ -242,3 +242,41 @@ def test_variants_names_labels_that_hold_commas_whole():
     assert variant_labels("ours, both anchors, lam=0", labels) == ["ours, both anchors, lam=0"]
     assert variant_labels("gama,ours,both anchors,lam=0, ours-s", labels) == ["gama", "ours, both anchors, lam=0", "ours-s"]
     assert variant_labels("ours, magic", labels) == ["ours", "magic"]  # refused later, naming the labels
+
+
+REUSE = register_table(Table("test-reuse", "maze", "one alignment, two adaptations",
+                             (Variant("ours", {"method": "ours"}),
+                              Variant("ours again", {"method": "ours"}, align_from="ours"),
+                              Variant("ours, 4 adaptation epochs", {"method": "ours", "adapt_epochs": 4},
+                                      align_from="ours")),
+                             ({"setting": "O", "maze": "umaze"},)))
+
+
+def test_a_column_reusing_an_alignment_adapts_the_same_aligned_model(tmp_path):
+    """A variant with ``align_from`` runs after the cell it reuses (which runs even when only the
+    reusing column is asked for), aligns nothing, and with the same options as that cell
+    reproduces its policy exactly."""
+    run = plan_table(REUSE, "quick", out=tmp_path / "t", device="cpu", data_dir=str(tmp_path / "data"))
+    source, same, longer = run.cells
+    assert same.source is source and longer.source is source and source.source is None
+    run_table(run, "local", jobs=2, variants=["ours again", "ours, 4 adaptation epochs"])
+    assert all(c.metrics and not c.error for c in run.cells), [c.error for c in run.cells]
+    for c in (same, longer):
+        assert c.config.align_from == source.config.out
+        align = c.metrics["phases"]["align"]
+        assert align["seconds"] == 0.0 and align["reused_from"] == source.config.out
+    a, b = _weights(source.config.out), _weights(same.config.out)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    c = _weights(longer.config.out)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+    again = plan_table(REUSE, "quick", out=tmp_path / "t", device="cpu", data_dir=str(tmp_path / "data"))
+    assert [c.state for c in again.cells] == ["complete"] * 3  # the reusing cells' options as they ran
+
+
+def test_a_column_reusing_a_column_the_table_lacks_is_refused(tmp_path):
+    bad = Table("test-reuse-bad", "maze", "reuses nothing", (Variant("ours", {"method": "ours"}),
+                Variant("ours again", {"method": "ours"}, align_from="oracle")), ({"setting": "O", "maze": "umaze"},))
+    with pytest.raises(XRobotError, match="variant 'ours again' reuses the alignment of 'oracle', "
+                                          "which is not a column of the table; valid choices: ours$"):
+        plan_table(bad, "quick", out=tmp_path / "t", device="cpu")
+    assert not (tmp_path / "t").exists()

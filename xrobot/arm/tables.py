@@ -147,6 +147,9 @@ _PAPER_T7 = {("", "ours"): (0.00, 0.00), ("", "ours-s lam=0"): (0.61, 0.33), (""
              ("", "gama"): (0.18, None)}
 _OURS_S = Variant("ours-s", {"method": "ours-s"})
 _MINIMAX = {"method": "ours-s", "lam": 0.5, "adv_form": "minimax"}
+#: The joint table's column of the joint ``default`` recipe (:mod:`xrobot.arm.recipes`), and its options.
+_JOINT_DEFAULT = "ours-s mmd + cube relative"
+_JOINT_DEFAULT_OPTIONS = {"method": "ours-s", "align_loss": "mmd", "cube_state": "relative"}
 
 for _table in (
     Table("table7", "robot", "Table 7: Sawyer -> UR5e zero-shot success", _T7 + (Variant("default recipe", recipe="default"),),
@@ -187,7 +190,10 @@ for _table in (
           "(Sawyer 8-D, UR5e 7-D joint deltas); ours-s mmd + cube relative is the default recipe there",
           (Variant("ours-s lam=0", {"method": "ours-s", "lam": 0.0}), Variant("ours-s lam=0.5", {"method": "ours-s", "lam": 0.5}),
            Variant("ours-s mmd", {"method": "ours-s", "align_loss": "mmd"}),
-           Variant("ours-s mmd + cube relative", {"method": "ours-s", "align_loss": "mmd", "cube_state": "relative"}),
+           Variant(_JOINT_DEFAULT, _JOINT_DEFAULT_OPTIONS),
+           Variant(f"{_JOINT_DEFAULT}, 100 adaptation epochs", {**_JOINT_DEFAULT_OPTIONS, "adapt_epochs": 100},
+                   align_from=_JOINT_DEFAULT),
+           Variant(f"{_JOINT_DEFAULT}, lr 3e-4", {**_JOINT_DEFAULT_OPTIONS, "lr": 3e-4}),
            Variant("target oracle (mmd + cube relative)",
                    {"method": "target-oracle", "align_loss": "mmd", "cube_state": "relative"}),
            Variant("kinematic retargeting", {"method": "retarget", "cube_state": "full"}),

@@ -29,6 +29,19 @@ def _groups(run: TableRun) -> list[tuple[str, str, list]]:
     return out
 
 
+def _cell_minutes(metrics: dict) -> float | None:
+    """A cell's cost: the minutes its run's phases took (data, training, evaluation; a reused
+    alignment counts nothing)."""
+    seconds = [p["seconds"] for p in (metrics.get("phases") or {}).values()
+               if isinstance(p, dict) and isinstance(p.get("seconds"), (int, float))]
+    return sum(seconds) / 60 if seconds else None
+
+
+def _columns(run: TableRun) -> tuple:
+    """The family's extra per-cell numbers, then every table's cost per cell."""
+    return (*run.family.columns, ("minutes per cell", _cell_minutes))
+
+
 def _stat(values: list[float]) -> str:
     return "—" if not values else f"{np.mean(values):.2f} ± {np.std(values):.2f}"
 
@@ -52,7 +65,7 @@ def _outcomes(cells: list) -> dict[str, float]:
 def table_markdown(run: TableRun, command: str = "") -> str:
     p = run.family.protocols[run.protocol]
     done = sum(c.metrics is not None for c in run.cells)
-    extra = run.family.columns
+    extra = _columns(run)
     lines = [f"# {run.table.title}", "",
              f"Protocol `{p.name}`: {p.description}. This table: seeds {', '.join(map(str, run.seeds))}; targets "
              + ", ".join(map(str, sorted({c.target for c in run.cells}))) + ".", f"Cells complete: {done}/{len(run.cells)}."]
@@ -91,14 +104,14 @@ def _csv(run: TableRun, path: Path) -> None:
     try:
         w = csv.writer(fh)
         w.writerow(["row", "variant", "seed", "target", "success_rate", "source_success_rate",
-                    *(label for label, _ in run.family.columns), *outcome_names, "run_dir"])
+                    *(label for label, _ in _columns(run)), *outcome_names, "run_dir"])
         for c in run.cells:
             if not c.metrics:
                 continue
             m = c.metrics
             outcomes = (m.get("evaluation") or {}).get("outcomes", {})
             w.writerow([c.row_label, c.variant.label, c.seed, c.target, m["success_rate"],
-                        m.get("source_success_rate", ""), *(fn(m) for _, fn in run.family.columns),
+                        m.get("source_success_rate", ""), *(fn(m) for _, fn in _columns(run)),
                         *(outcomes.get(k, "") for k in outcome_names), c.config.out])
         write_text_atomic(path, fh.getvalue())
     finally:
@@ -291,7 +304,7 @@ def _html(run: TableRun, command: str = "") -> str:
             bars.append((variant, float(np.mean(rates)) if rates else None, float(np.std(rates)) if rates else None,
                          ref[0] if ref else None))
         charts.append(f'<div class="chart">{_bar_chart(row or run.table.title, bars, cells)}</div>')
-    extra = run.family.columns
+    extra = _columns(run)
     has_row = any(c.row_label for c in run.cells)
     head = (["row"] if has_row else []) + ["variant", "zero-shot success", "cells", "source's own success",
                                             *(label for label, _ in extra), "per cell (seed/target: rate)", "paper"]

@@ -80,6 +80,8 @@ class Cell:
     state: str = "new"
     metrics: dict | None = None
     error: str | None = None
+    source: "Cell | None" = None
+    """The cell whose alignment this one reuses (its variant's ``align_from``), or None."""
 
 
 @dataclass
@@ -107,6 +109,7 @@ def plan_table(table: Table, protocol: str = "cpu", seeds: list[int] | None = No
     """Every cell of ``table`` under ``protocol`` as a validated config, with the state of its
     run directory; refuses, before anything runs, a cell made with other options."""
     from xrobot.pipeline import run_state
+    from xrobot.report import RunDir
     from xrobot.table.owner import check_table_dir
 
     family = get_family(table.family)
@@ -133,8 +136,14 @@ def plan_table(table: Table, protocol: str = "cpu", seeds: list[int] | None = No
                                "out": str(cell_dir(root, label, variant, seed, target))}
                     if data_dir is not None:
                         options["data_dir"] = data_dir
+                    if variant.align_from is not None:  # set once that alignment exists (_reuse_alignment)
+                        source = _variant(variants, variant.align_from, variant)
+                        aligned = cell_dir(root, label, source, seed, target)
+                        if RunDir(aligned).aligned.is_file():
+                            options["align_from"] = str(aligned)
                     cfg = family.cell_config(row, variant, seed, target, options)
                     run.cells.append(Cell(dict(row), label, variant, seed, target, cfg))
+    _link_sources(run)
     check_table_dir(run)  # a directory that is not this table's: refused before its cells are read
     for cell in run.cells:
         try:
@@ -142,6 +151,43 @@ def plan_table(table: Table, protocol: str = "cpu", seeds: list[int] | None = No
         except DamagedFileError as e:  # reported as this cell's; the others go on
             cell.state, cell.error = "damaged", str(e)
     return run
+
+
+def _variant(variants: tuple[Variant, ...], label: str, by: Variant) -> Variant:
+    """The variant labelled ``label``, which ``by`` reuses the alignment of."""
+    for v in variants:
+        if v.label == label:
+            return v
+    aligning = ", ".join(v.label for v in variants if v.align_from is None)
+    raise XRobotError(f"variant {by.label!r} reuses the alignment of {label!r}, which is not a column of the table; "
+                      f"valid choices: {aligning}")
+
+
+def _link_sources(run: TableRun) -> None:
+    """Point each cell of a variant with ``align_from`` at the cell it reuses the alignment of."""
+    by_key = {(c.row_label, c.variant.label, c.seed, c.target): c for c in run.cells}
+    for c in run.cells:
+        if c.variant.align_from is not None:
+            c.source = by_key.get((c.row_label, c.variant.align_from, c.seed, c.target))
+            if c.source is None:
+                raise XRobotError(f"variant {c.variant.label!r} reuses the alignment of {c.variant.align_from!r}, "
+                                  f"which row {c.row_label or 'of this table'!r} does not run")
+
+
+def _reuse_alignment(cell: Cell) -> bool:
+    """Give ``cell`` its source cell's alignment (``align_from``) once that cell has run; False,
+    with the cell's error set, when there is none to reuse."""
+    import dataclasses
+
+    from xrobot.report import RunDir
+
+    source = Path(cell.source.config.out)
+    if not RunDir(source).aligned.is_file():
+        cell.error = f"the cell whose alignment it reuses ({source}) did not align"
+        return False
+    if cell.config.align_from is None:
+        cell.config = dataclasses.replace(cell.config, align_from=str(source)).validate()
+    return True
 
 
 def run_table(run: TableRun, backend: str = "local", jobs: int = 1, address: str | None = None,
@@ -165,6 +211,9 @@ def run_table(run: TableRun, backend: str = "local", jobs: int = 1, address: str
     check_table_dir(run, report_only)  # a directory holding something else: refused before any cell
     todo = [] if report_only else [c for c in run.cells if c.state not in ("complete", "damaged")
                                    and (variants is None or c.variant.label in variants)]
+    for c in list(todo):  # a reused alignment runs first, even in a column not asked for
+        if c.source is not None and c.source.state not in ("complete", "damaged") and c.source not in todo:
+            todo.insert(0, c.source)
     for c in run.cells:
         if c.state == "damaged":
             print(f"{c.config.out}: skipped, {c.error}", file=sys.stderr, flush=True)
@@ -181,8 +230,16 @@ def run_table(run: TableRun, backend: str = "local", jobs: int = 1, address: str
               file=sys.stderr, flush=True)
         run.family.prepare_data([c.config for c in todo], jobs)
         runner = _run_local if backend == "local" else _run_ray
+        # two waves: the cells that align, then those that reuse an alignment made in the first
+        later = [c for c in todo if c.source is not None and c.source in todo]
+        first = [c for c in todo if c not in later]
         try:
-            runner(run, todo, jobs, address)
+            runner(run, first, jobs, address, (0, len(todo)))
+            ready = [c for c in later if _reuse_alignment(c)]
+            for c in later:
+                if c.error:
+                    _report(len(first) + later.index(c) + 1, len(todo), c, start)
+            runner(run, ready, jobs, address, (len(todo) - len(ready), len(todo)))
         finally:
             lock.release()
     run.seconds = time.time() - start
@@ -281,7 +338,7 @@ def _stop_cells(processes: list) -> None:
             proc.join()
 
 
-def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None) -> None:
+def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None, count: tuple[int, int]) -> None:
     """Each cell in a spawned process of its own, ``jobs`` at a time. The table owns its cells'
     processes: interrupted (Ctrl-C, or `kill`, which the CLI raises as Ctrl-C) it interrupts the
     running cells, waits for them to save, and starts no more."""
@@ -290,7 +347,7 @@ def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None) 
     from multiprocessing.connection import wait
 
     ctx = mp.get_context("spawn")
-    start, waiting, running, finished = time.time(), list(todo), {}, 0
+    start, waiting, running, (finished, total) = time.time(), list(todo), {}, count
     try:
         while waiting or running:
             while waiting and len(running) < jobs:
@@ -313,13 +370,15 @@ def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None) 
                 else:
                     cell.error = value if outcome == "failed" else "interrupted"
                 finished += 1
-                _report(finished, len(todo), cell, start)
+                _report(finished, total, cell, start)
     except BaseException:
         _stop_cells([proc for proc, _ in running.values()])
         raise
 
 
-def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None) -> None:
+def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None, count: tuple[int, int]) -> None:
+    if not todo:
+        return
     try:
         import ray
     except ImportError:
@@ -338,7 +397,7 @@ def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None) ->
         start = time.time()
         refs = {remote.options(num_cpus=1, num_gpus=gpus(c)).remote(run.family.name, run.family.module, c.config): c
                 for c in todo}
-        pending, i = list(refs), 0
+        pending, (i, total) = list(refs), count
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
@@ -347,7 +406,7 @@ def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None) ->
                     cell.metrics = ray.get(done[0])
                 except Exception as e:
                     cell.error = f"{type(e).__name__}: {e}"
-                _report(i, len(todo), cell, start)
+                _report(i, total, cell, start)
         except BaseException:  # on a cluster the tasks outlive this driver unless cancelled
             for ref in pending:
                 ray.cancel(ref)  # a running task gets KeyboardInterrupt and saves its state

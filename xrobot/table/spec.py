@@ -19,6 +19,11 @@ class Variant:
     label: str
     options: Mapping[str, Any] = field(default_factory=dict)
     recipe: str | None = None
+    align_from: str | None = None
+    """The label of another column whose cell of the same row, seed and target this one takes its
+    alignment from (``--align-from``), so that a column changing only what follows the alignment
+    (the adaptation) is measured on the very same aligned model, at the cost of an adaptation. Its
+    cells run after that column's."""
 
 
 @dataclass(frozen=True)
