@@ -489,7 +489,7 @@ def test_encoder_gradients_are_measured_without_changing_training():
     ("hidden", 0, "hidden"), ("lam", -1.0, "lam"), ("lr", 0.0, "lr"),
     ("max_steps_per_epoch", 0, "max_steps_per_epoch"), ("align_epochs", -1, "align_epochs"),
     ("anchor_weight", -1.0, "anchor_weight"), ("action_anchor_weight", -0.5, "action_anchor_weight"),
-    ("latent_action_dim", 0, "latent_action_dim"),
+    ("latent_action_dim", 0, "latent_action_dim"), ("lr_schedule", "step", "cosine"),
 ])
 def test_config_validation_names_the_field(field, value, needle):
     with pytest.raises(XRobotError) as err:
@@ -762,7 +762,7 @@ def _stop_after(epoch: int):
 
 @pytest.mark.parametrize("kw", [dict(), dict(disc_grad_penalty=1.0, method="ours-s"),
                                 dict(align_loss="mmd", min_steps_per_epoch=9),
-                                dict(anchor_weight=0.5, action_anchor_weight=0.5)])
+                                dict(anchor_weight=0.5, action_anchor_weight=0.5), dict(lr_schedule="cosine")])
 def test_interrupted_alignment_resumes_bit_identically(tmp_path, kw):
     from xrobot.methods.latent.state import ALIGN_STATE_FILE, saved_align_epochs
 
@@ -1084,3 +1084,38 @@ def test_target_oracle_aligns_with_and_adapts_on_the_target_domains_target_task(
     assert oracle.adaptation_data(data) is data.tgt_target
     ours = get_method("ours-s")
     assert ours.adaptation_data(data) is data.src_target and not ours.reads_target_demos
+
+
+def test_the_cosine_schedule_anneals_from_the_rate_towards_zero():
+    from xrobot.methods.latent.training_latent import scheduled_lr
+
+    rates = [scheduled_lr(1e-3, k, 100, "cosine") for k in range(100)]
+    assert rates[0] == 1e-3 and rates[50] == pytest.approx(5e-4) and 0 < rates[-1] < 1e-6
+    assert all(a > b for a, b in zip(rates, rates[1:]))
+    assert {scheduled_lr(1e-3, k, 100, "constant") for k in range(100)} == {1e-3}
+
+
+def test_each_phase_follows_the_schedule_step_by_step(monkeypatch):
+    """Alignment and adaptation set every optimiser's rate to the schedule's at each step (the
+    discriminator's too), counted over the phase's own steps; constant never touches it."""
+    import xrobot.methods.latent.training_latent as tl
+
+    seen, real = [], tl._set_lr
+
+    def recording(optimizers, lr):
+        optimizers = list(optimizers)
+        seen.append((len(optimizers), lr))
+        real(optimizers, lr)
+
+    monkeypatch.setattr(tl, "_set_lr", recording)
+    domains = tiny_problem()
+    cfg = tiny_cfg(align_epochs=2, adapt_epochs=3, lr_schedule="cosine", max_steps_per_epoch=4)
+    model, _ = trained_tiny(cfg, domains)
+    assert [n for n, _ in seen] == [2] * 8 and [lr for _, lr in seen] == [tl.scheduled_lr(cfg.lr, k, 8, "cosine")
+                                                                          for k in range(8)]
+    seen.clear()
+    adapt(model, domains[0], cfg)
+    assert [lr for _, lr in seen] == [tl.scheduled_lr(cfg.lr, k, 12, "cosine") for k in range(12)]
+    seen.clear()
+    trained_tiny(tiny_cfg(align_epochs=2, max_steps_per_epoch=4), domains)
+    assert seen == []

@@ -12,7 +12,7 @@ from xrobot.options import config_from_dict, option, option_flag
 from xrobot.options import config_differences  # re-exported: configs are compared where they are saved
 
 __all__ = ["AlignConfig", "LatentOptions", "AnchorOptions", "config_differences", "ARCHITECTURE_FIELDS", "METHODS",
-           "ACTIVATIONS", "ALIGN_LOSSES", "ADV_FORMS", "BC_REDUCTIONS", "DEVICES", "PRESETS"]
+           "ACTIVATIONS", "ALIGN_LOSSES", "ADV_FORMS", "BC_REDUCTIONS", "LR_SCHEDULES", "DEVICES", "PRESETS"]
 
 METHODS = ("ours", "ours-s")
 ACTIVATIONS = ("relu", "mish")
@@ -21,6 +21,8 @@ ALIGN_LOSSES = ("adversarial", "mmd")
 ADV_FORMS = ("confusion", "minimax", "probability")
 #: How L_BC reduces an action's squared error over its dimensions (:func:`~xrobot.methods.latent.losses.bc_loss`).
 BC_REDUCTIONS = ("mean", "sum")
+#: The learning rate over a training phase (:func:`~xrobot.methods.latent.training_latent.scheduled_lr`).
+LR_SCHEDULES = ("constant", "cosine")
 DEVICES = ("auto", "cpu", "cuda")
 PRESETS = ("paper", "maze-d", "maze-mr")
 #: Fields that shape the networks: a model and the config it is trained and saved with must agree.
@@ -61,6 +63,12 @@ class LatentOptions:
 
     use_bc: bool = option(True, flag="--no-bc")
     """Train with the BC term; ``False`` is the adversarial-only ablation (paper Table 4)."""
+
+    lr_schedule: str = option("constant", metavar="constant|cosine")
+    """The learning rate over each training phase: ``constant`` (the paper's) or ``cosine`` (not in
+    the paper), annealed from the learning rate towards zero over the phase's steps, so that the
+    phase ends on a settled iterate rather than wherever its last full-rate steps left it. With
+    ``--align-from`` only the adaptation trains, and only it follows the schedule."""
 
 
 @dataclass
@@ -205,6 +213,7 @@ class AlignConfig(LatentOptions, AnchorOptions):
                                      ("align_loss", self.align_loss, ALIGN_LOSSES),
                                      ("adv_form", self.adv_form, ADV_FORMS),
                                      ("bc_reduction", self.bc_reduction, BC_REDUCTIONS),
+                                     ("lr_schedule", self.lr_schedule, LR_SCHEDULES),
                                      ("device", self.device, DEVICES)):
             if value not in choices:
                 raise bad_choice(name, value, choices)

@@ -31,7 +31,7 @@ from xrobot.core.sampling import IndexStream, epoch_batches, steps_per_epoch
 from xrobot.methods.latent.state import data_fingerprint, read_align_state, restore_align_state, save_align_state
 from xrobot.errors import XRobotError
 
-__all__ = ["align", "adapt", "Progress", "History"]
+__all__ = ["align", "adapt", "scheduled_lr", "Progress", "History"]
 
 Progress = Callable[[dict], None]
 History = dict[str, list[float]]
@@ -110,6 +110,21 @@ def _adam(params, lr: float) -> torch.optim.Adam:
     passes over memory; the same update, in another floating-point order. An alignment state saved
     with the loop (``fused`` unset in its ``param_groups``) resumes on the loop."""
     return torch.optim.Adam(params, lr=lr, fused=True)
+
+
+def scheduled_lr(base: float, step: int, total: int, schedule: str) -> float:
+    """The learning rate of a phase's ``step``-th step (from 0) of ``total``: ``base`` throughout
+    (``constant``) or ``base * (1 + cos(pi * step / total)) / 2`` (``cosine``: ``base`` at the first
+    step, half of it midway, near zero at the last)."""
+    if schedule == "constant":
+        return base
+    return 0.5 * base * (1.0 + math.cos(math.pi * step / total))
+
+
+def _set_lr(optimizers, lr: float) -> None:
+    for opt in optimizers:
+        for group in opt.param_groups:
+            group["lr"] = lr
 
 
 def _check_finite(row: dict) -> None:
@@ -256,12 +271,16 @@ def align(model: LatentPolicyModel, domains: list[DomainData], cfg: AlignConfig 
         if not trained:
             counts[metric_names.index(name)] = measuring_steps
     not_measured = torch.zeros((), device=device)
+    scheduled = cfg.lr_schedule != "constant"
 
     for epoch in range(done + 1, cfg.align_epochs + 1):
         start = time.perf_counter()
         # summed on device (one sync per epoch): metric_names, then each domain's BC loss
         sums = torch.zeros(len(metric_names) + len(tensors), device=device)
         for step, step_rows in enumerate(epoch_batches(streams, steps, device)):
+            if scheduled:  # a function of the step alone: a resumed alignment takes up the same rates
+                _set_lr(optimizers.values(), scheduled_lr(cfg.lr, (epoch - 1) * steps + step,
+                                                          cfg.align_epochs * steps, cfg.lr_schedule))
             batch = list(zip(tensors, step_rows))
             states = [t.states[i] for t, i in batch]
             tasks = torch.cat([t.tasks[i] for t, i in batch])
@@ -375,7 +394,10 @@ def adapt(model: LatentPolicyModel, source: DomainData, cfg: AlignConfig | None 
         for epoch in range(1, cfg.adapt_epochs + 1):
             start = time.perf_counter()
             total = torch.zeros(2, device=device)  # BC loss, action-anchor loss
-            for (i,) in epoch_batches([stream], steps, device):
+            for step, (i,) in enumerate(epoch_batches([stream], steps, device)):
+                if cfg.lr_schedule != "constant":
+                    _set_lr([opt], scheduled_lr(cfg.lr, (epoch - 1) * steps + step, cfg.adapt_epochs * steps,
+                                                cfg.lr_schedule))
                 az = model.policy(z_all[i], t.tasks[i])
                 bc = bc_loss(model.decode(az, t.domain, t.states[i]), t.actions[i], cfg.bc_reduction)
                 loss = bc
