@@ -194,6 +194,10 @@ for _table in (
            Variant(f"{_JOINT_DEFAULT}, 100 adaptation epochs", {**_JOINT_DEFAULT_OPTIONS, "adapt_epochs": 100},
                    align_from=_JOINT_DEFAULT),
            Variant(f"{_JOINT_DEFAULT}, lr 3e-4", {**_JOINT_DEFAULT_OPTIONS, "lr": 3e-4}),
+           Variant(f"{_JOINT_DEFAULT}, adaptation on a cosine schedule", {**_JOINT_DEFAULT_OPTIONS,
+                   "lr_schedule": "cosine"}, align_from=_JOINT_DEFAULT),
+           # three times the demos in the alignment steps of 100 (8 epochs of 2210 steps, against 25 of 737)
+           Variant(f"{_JOINT_DEFAULT}, 300 demos", {**_JOINT_DEFAULT_OPTIONS, "demos": 300, "align_epochs": 8}),
            Variant("target oracle (mmd + cube relative)",
                    {"method": "target-oracle", "align_loss": "mmd", "cube_state": "relative"}),
            Variant("kinematic retargeting", {"method": "retarget", "cube_state": "full"}),
