@@ -37,6 +37,8 @@ def test_the_local_table_runs_every_cell_and_writes_its_outputs(local_table):
     assert "Protocol `quick`: a smoke test" in text and "Cells complete: 2/2" in text
     assert "| O umaze | ours |" in text and "0.76 ± 0.33" in text  # the paper's number beside it
     assert "Command: `xrobot table test-two-cells --protocol quick`" in text
+    minutes = [sum(p["seconds"] for p in c.metrics["phases"].values()) / 60 for c in run.cells]
+    assert "| minutes per cell |" in text and all(f"{m:.2f} ± 0.00" in text for m in minutes)
     rows = (root / "local" / "cells.csv").read_text().splitlines()
     assert rows[0].startswith("row,variant,seed,target,success_rate") and len(rows) == 3
     page = (root / "local" / "table.html").read_text()
