@@ -188,7 +188,7 @@ def test_a_latent_option_is_declared_once_and_reaches_every_place():
     helps = {a.dest: a.help for a in parser._actions}
     align_fields = {f.name for f in dataclasses.fields(AlignConfig)}
     changed = {"align_loss": "mmd", "adv_form": "minimax", "bc_reduction": "sum", "disc_grad_penalty": 1.0,
-               "use_bc": False, "anchor_weight": 2.0, "action_anchor_weight": 3.0}
+               "use_bc": False, "lr_schedule": "cosine", "anchor_weight": 2.0, "action_anchor_weight": 3.0}
     for cls in (LatentOptions, AnchorOptions):
         for f in dataclasses.fields(cls):
             first_words = " ".join(field_docs(cls)[f.name].split()[:3])
