@@ -338,7 +338,8 @@ def _stop_cells(processes: list) -> None:
             proc.join()
 
 
-def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None, count: tuple[int, int]) -> None:
+def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None,
+               count: tuple[int, int] | None = None) -> None:
     """Each cell in a spawned process of its own, ``jobs`` at a time. The table owns its cells'
     processes: interrupted (Ctrl-C, or `kill`, which the CLI raises as Ctrl-C) it interrupts the
     running cells, waits for them to save, and starts no more."""
@@ -347,7 +348,7 @@ def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None, 
     from multiprocessing.connection import wait
 
     ctx = mp.get_context("spawn")
-    start, waiting, running, (finished, total) = time.time(), list(todo), {}, count
+    start, waiting, running, (finished, total) = time.time(), list(todo), {}, count or (0, len(todo))
     try:
         while waiting or running:
             while waiting and len(running) < jobs:
@@ -376,7 +377,8 @@ def _run_local(run: TableRun, todo: list[Cell], jobs: int, address: str | None, 
         raise
 
 
-def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None, count: tuple[int, int]) -> None:
+def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None,
+             count: tuple[int, int] | None = None) -> None:
     if not todo:
         return
     try:
@@ -397,7 +399,7 @@ def _run_ray(run: TableRun, todo: list[Cell], jobs: int, address: str | None, co
         start = time.time()
         refs = {remote.options(num_cpus=1, num_gpus=gpus(c)).remote(run.family.name, run.family.module, c.config): c
                 for c in todo}
-        pending, (i, total) = list(refs), count
+        pending, (i, total) = list(refs), count or (0, len(todo))
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
