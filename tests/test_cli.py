@@ -68,7 +68,7 @@ def test_no_flag_runs_the_default_recipe_and_paper_the_papers(monkeypatch):
     # none of the anchors
     assert (joint.method, joint.align_loss, joint.lam, joint.cube_state, joint.action_anchor_weight,
             joint.motion_anchor_weight, joint.anchor_weight, joint.demos, joint.align_epochs) == \
-        ("ours-s", "mmd", 0.5, "relative", 0.0, 0.0, 0.0, 100, 25)
+        ("ours-s", "mmd", 0.5, "relative", 0.0, 0.0, 0.0, 300, 8)
     # the OSC default's state is the robot's alone (its shared features transfer without the cube)
     assert best.cube_state == "none"
 

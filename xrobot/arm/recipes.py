@@ -7,10 +7,13 @@
     which both robots share under OSC control. Joint-position control has no shared command (the
     action anchor is refused there); there the best measured configuration is the paper's
     ``ours-s`` with the MMD alignment term (lambda 0.5) and the cube's position relative to the grip
-    site in both robots' states (``--cube-state relative``) at 100 demos per task, chosen on task 4
-    over the same without the cube, GAMA, the paper's method without the term, the state and
-    grip-site motion anchors, a narrow latent action and the source's target task in the alignment
-    (``docs/results-joint.md``, "The configurations compared on the choosing cells").
+    site in both robots' states (``--cube-state relative``), chosen on task 4 over the same without
+    the cube, GAMA, the paper's method without the term, the state and grip-site motion anchors, a
+    narrow latent action and the source's target task in the alignment (``docs/results-joint.md``,
+    "The configurations compared on the choosing cells"), at 300 demos per task in the alignment
+    steps of 100 (8 epochs), which kept the transfer and raised the source robot's own rate over
+    100 demos, longer or cosine-scheduled adaptation and a higher learning rate ("The Sawyer's own
+    rate: one change at a time on the default").
 ``none``
     No bundle: the options given and, for the rest, the config's field defaults (the commands
     written before recipes existed run as they did with ``--recipe none``).
@@ -39,9 +42,10 @@ def _default(selection: Any) -> dict[str, Any]:
     if selection.controller == "osc":
         return {"method": "ours", "lam": 0.0, "anchor_weight": 1.0, "action_anchor_weight": 1.0,
                 "demos": 300, "align_epochs": 25}
-    # joint control: the configuration and the scale it was chosen at (the 100-demos protocol)
-    return {"method": "ours-s", "lam": 0.5, "align_loss": "mmd", "cube_state": "relative", "demos": 100,
-            "align_epochs": 25}
+    # joint control: the configuration and the scale it was measured at (300 demos per task in
+    # the alignment steps of the 100-demos protocol: 8 epochs of 2210 steps)
+    return {"method": "ours-s", "lam": 0.5, "align_loss": "mmd", "cube_state": "relative", "demos": 300,
+            "align_epochs": 8}
 
 
 def _paper(selection: Any) -> dict[str, Any]:

@@ -187,7 +187,7 @@ for _table in (
            Variant("minimax + R1 penalty (not in the paper)", {**_MINIMAX, "disc_grad_penalty": 1.0}),
            Variant("ours-s lam=0 (no adversarial term)", {"method": "ours-s", "lam": 0.0}))),
     Table("joint", "robot", "Table 7's layout under joint-position control: no command the robots share "
-          "(Sawyer 8-D, UR5e 7-D joint deltas); ours-s mmd + cube relative is the default recipe there",
+          "(Sawyer 8-D, UR5e 7-D joint deltas); ours-s mmd + cube relative, 300 demos is the default recipe there",
           (Variant("ours-s lam=0", {"method": "ours-s", "lam": 0.0}), Variant("ours-s lam=0.5", {"method": "ours-s", "lam": 0.5}),
            Variant("ours-s mmd", {"method": "ours-s", "align_loss": "mmd"}),
            Variant(_JOINT_DEFAULT, _JOINT_DEFAULT_OPTIONS),
