@@ -73,7 +73,7 @@ def test_first_failure_names_the_source_before_the_zero_shot_outcomes():
     assert first_failure(grasp) == "the grasp (never held it)"
 
 
-def test_the_robots_table_runs_the_calibration_under_osc_only_and_writes_the_matrices(tmp_path):
+def test_the_robots_table_runs_each_controllers_calibration_and_writes_the_matrices(tmp_path):
     import xrobot.arm.tables  # noqa: F401
     from xrobot.table import get_table, plan_table, write_table
 
@@ -83,10 +83,10 @@ def test_the_robots_table_runs_the_calibration_under_osc_only_and_writes_the_mat
     assert kinds == {("osc Panda -> IIWA", "default recipe"), ("osc IIWA -> Panda", "default recipe"),
                      ("osc Panda -> IIWA", "shared-feature BC (no alignment)"),
                      ("osc IIWA -> Panda", "shared-feature BC (no alignment)"),
-                     ("joint Panda -> IIWA", "default recipe")}
+                     ("joint Panda -> IIWA", "default recipe"), ("joint Panda -> IIWA", "kinematic retargeting")}
     for c in run.cells:
         assert (c.config.src, c.config.tgt, c.config.controller) == (c.row["src"], c.row["tgt"], c.row["controller"])
-        assert c.config.demos == 20 and c.target == 4 and c.config.source_episodes == 10
+        assert c.config.demos == 100 and c.config.align_epochs == 30 and c.target == 4 and c.config.source_episodes == 10
     rates = {"osc Panda -> IIWA": 0.9, "osc IIWA -> Panda": 0.4, "joint Panda -> IIWA": 0.55}
     for c in run.cells:
         calib = c.variant.label != "default recipe"
@@ -96,13 +96,14 @@ def test_the_robots_table_runs_the_calibration_under_osc_only_and_writes_the_mat
     md = (tmp_path / "t" / "table.md").read_text()
     assert "### osc: default recipe" in md and "### joint: default recipe" in md
     assert "### osc: shared-feature BC (no alignment)" in md and "### joint: shared-feature" not in md
+    assert "### joint: kinematic retargeting" in md and "### osc: kinematic retargeting" not in md
     iiwa, panda = MATRIX_ROBOTS.index("IIWA"), MATRIX_ROBOTS.index("Panda")
     osc = md.split("### osc: default recipe")[1].split("###")[0]
     panda_row = next(line for line in osc.splitlines() if line.startswith("| **Panda** |"))
     assert panda_row.split(" | ")[1 + iiwa] == "0.90" and panda_row.split(" | ")[1 + panda] == "*0.95*"
     assert "IIWA -> Panda 0.40: the grasp (never held it)" in osc
     page = (tmp_path / "t" / "table.html").read_text()
-    assert page.count("class=\"heatmap\"") == 3 and ">0.90<" in page and ">0.60<" in page
+    assert page.count("class=\"heatmap\"") == 4 and ">0.90<" in page and ">0.60<" in page
 
 
 def test_table_controller_flag_picks_its_rows_and_refuses_a_controller_the_table_lacks(tmp_path, capsys,

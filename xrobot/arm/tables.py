@@ -14,6 +14,9 @@ __all__ = ["RobotFamily", "PROTOCOLS"]
 TARGET_TASKS = (0, 4, 8)
 #: The calibration row every robot table with ``calibration`` carries.
 SHARED_FEATURE_LABEL = "shared-feature BC (no alignment)"
+#: The joint-control calibration column: kinematic retargeting (:mod:`xrobot.arm.retarget`), whose
+#: source policy sees the cube's full state as the shadow builds it.
+RETARGET = Variant("kinematic retargeting", {"method": "retarget", "cube_state": "full"})
 
 PROTOCOLS = {p.name: p for p in (
     Protocol("paper", "the paper's: 600 demos per task and robot, 20 + 20 epochs (the preset's), 50 zero-shot and "
@@ -28,11 +31,14 @@ PROTOCOLS = {p.name: p for p in (
                       "source episode per cell, one seed x one target task (4)",
              {"demos": 3, "align_epochs": 2, "adapt_epochs": 2, "max_steps_per_epoch": 5, "episodes": 2,
               "source_episodes": 1, "video": 0}, (0,), 1),
-    Protocol("matrix", "the robot matrix's on this machine: 20 demos per task and robot, 10 alignment and 10 "
-                       "adaptation epochs of at most 100 steps, 20 zero-shot and 10 source episodes per cell, one "
-                       "seed x one target task (4) per ordered pair",
-             {"demos": 20, "align_epochs": 10, "adapt_epochs": 10, "max_steps_per_epoch": 100, "episodes": 20,
-              "source_episodes": 10, "video": 0}, (0,), 1),
+    # The --quick run's training scale (xrobot.arm.cli.QUICK), which transferred Sawyer -> UR5e on
+    # task 4 under both controllers, over the 100-demo files: under joint control 30 demos at these
+    # steps fell short on one seed of three (docs/results-joint.md, "The quick run under joint control").
+    Protocol("matrix", "the robot matrix's on this machine: 100 demos per task and robot, 30 alignment epochs of "
+                       "at most 150 steps and 20 adaptation epochs of 30 to 150 steps (the --quick run's training), "
+                       "20 zero-shot and 10 source episodes per cell, one seed x one target task (4) per ordered pair",
+             {"demos": 100, "align_epochs": 30, "adapt_epochs": 20, "max_steps_per_epoch": 150,
+              "min_steps_per_epoch": 30, "episodes": 20, "source_episodes": 10, "video": 0}, (0,), 1),
     Protocol("100-demos", "the joint-control tables' scale: 100 demos per task and robot, 25 alignment and 20 "
                           "adaptation epochs (every epoch a full pass over the data), 30 zero-shot and 20 source "
                           "episodes per cell, four seeds x three target tasks (0, 4, 8)",
@@ -75,11 +81,13 @@ class RobotFamily(Family):
         return pair_label(row) if "src" in row and "tgt" in row else ""
 
     def row_variants(self, row: Mapping[str, Any], variants: tuple[Variant, ...]) -> tuple[Variant, ...]:
-        """A pair row under joint control drops the shared-feature calibration: that baseline runs one
-        command on both robots, which joint control does not have."""
-        if "src" in row and row.get("controller") == "joint":
-            return tuple(v for v in variants if v.label != SHARED_FEATURE_LABEL)
-        return variants
+        """A pair row's calibration is its controller's: under joint control kinematic retargeting
+        (the shared-feature baseline runs one command on both robots, which joint control does not
+        have), under OSC the shared features (retargeting follows joint-position commands only)."""
+        if "src" not in row:
+            return variants
+        drop = SHARED_FEATURE_LABEL if row.get("controller") == "joint" else RETARGET.label
+        return tuple(v for v in variants if v.label != drop)
 
     def report_sections(self, run) -> list[tuple[str, str]]:
         """The pair tables' matrices and heatmaps (:func:`xrobot.arm.matrix.matrix_sections`)."""
@@ -200,7 +208,7 @@ for _table in (
            Variant(f"{_JOINT_DEFAULT}, 300 demos", {**_JOINT_DEFAULT_OPTIONS, "demos": 300, "align_epochs": 8}),
            Variant("target oracle (mmd + cube relative)",
                    {"method": "target-oracle", "align_loss": "mmd", "cube_state": "relative"}),
-           Variant("kinematic retargeting", {"method": "retarget", "cube_state": "full"}),
+           RETARGET,
            Variant("gama", {"method": "gama"}),
            Variant("ours-s lam=0 + state and motion anchors", {"method": "ours-s", "lam": 0.0, "anchor_weight": 1.0,
                                                                 "motion_anchor_weight": 1.0}),
@@ -208,9 +216,9 @@ for _table in (
                                                                        "align_on_source_target": True})),
           rows=({"controller": "joint"},)),
     Table("robots", "robot", "Any arm to any other: the default recipe's zero-shot success per ordered pair "
-          "(source down, target across; the diagonal the source's own success), beside the shared-feature "
-          "calibration under OSC; --controller osc|joint picks one matrix",
-          (Variant("default recipe", recipe="default"),), rows=pair_rows(), calibration=True),
+          "(source down, target across; the diagonal the source's own success), beside the calibration: "
+          "the shared features under OSC, kinematic retargeting under joint; --controller osc|joint picks one matrix",
+          (Variant("default recipe", recipe="default"), RETARGET), rows=pair_rows(), calibration=True),
     Table("recipes", "robot", "The recipes: the package's default against the paper's method",
           (Variant("default recipe", recipe="default"), Variant("paper recipe", recipe="paper")), calibration=True),
 ):
