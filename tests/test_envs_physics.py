@@ -152,3 +152,36 @@ def test_env_simulates_the_model_its_stored_xml_compiles_to():
     model = env.sim.model._model
     for field in ("dof_armature", "body_mass", "body_inertia", "body_ipos", "geom_size", "actuator_gainprm"):
         np.testing.assert_array_equal(getattr(model, field), getattr(again, field), err_msg=field)
+
+
+def test_start_pose_ik_keeps_every_joint_in_range_and_the_arm_solution_unchanged(caplog):
+    """Jaco's distal finger joints start (qpos0) outside their range, and mink warned on every IK
+    iteration; clipped into range they no longer do, and the arm's solution is the same bits."""
+    import logging
+
+    import mujoco
+
+    from xrobot.arm.envs.init_pose import ArmIK
+
+    env = make_env(EnvSpec(robot="Jaco"))
+    env.reset(seed=0)
+    model, ik = env.sim.model._model, env._ik
+    limited = [j for j in range(model.njnt) if model.jnt_limited[j]
+               and model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)]
+    assert any(not model.jnt_range[j][0] <= model.qpos0[model.jnt_qposadr[j]] <= model.jnt_range[j][1]
+               for j in limited)  # the model's own start is out of range ...
+    for j in limited:  # ... the IK's is not
+        lo, hi = model.jnt_range[j]
+        assert lo <= ik.q_home[model.jnt_qposadr[j]] <= hi
+    unclipped = ArmIK(model, ik.q_home[ik.arm_idx], ik.arm_idx, ik.site)
+    unclipped.q_home = model.qpos0.copy()
+    unclipped.q_home[ik.arm_idx] = ik.q_home[ik.arm_idx]
+    rng = np.random.default_rng(0)
+    with caplog.at_level(logging.WARNING):
+        for _ in range(5):
+            target = env.table_offset + rng.uniform(*INIT_EEF_BOX)
+            caplog.clear()
+            q = ik.solve(target)
+            assert not [r for r in caplog.records if "outside of its limits" in r.getMessage()]
+            np.testing.assert_array_equal(q, unclipped.solve(target))
+            assert ik.error(q, target) < 2e-3

@@ -25,6 +25,14 @@ class ArmIK:
         self.tol = tol
         self.max_iters = max_iters
         self.q_home = model.qpos0.copy()
+        # robosuite's Jaco three-finger hand has qpos0 -0.5 on its distal finger joints, outside
+        # their range [0, 2]: mink then logs a joint-limit warning on every IK iteration (thousands
+        # a collection). The fingers do not move the grip site, so clipping them into range leaves
+        # the arm's solution unchanged, bit for bit (tests/test_envs_physics.py).
+        for j in range(model.njnt):
+            if model.jnt_limited[j] and model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                a = model.jnt_qposadr[j]
+                self.q_home[a] = np.clip(self.q_home[a], *model.jnt_range[j])
         self.q_home[self.arm_idx] = home_qpos
         self.config = mink.Configuration(model, self.q_home)
         self.home_pose = self.config.get_transform_frame_to_world(site, "site")
