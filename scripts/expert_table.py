@@ -13,6 +13,13 @@ An episode is a success only if the cube was lifted and held without a physics i
 Lengths are in control steps (20 Hz), over all episodes; the horizon is ``HORIZONS[controller]``.
 With ``--results FILE`` every finished (robot, controller, task) is appended to FILE as one JSON line
 and skipped when the command is run again (resumable); the table is printed from the file.
+
+With ``--from-demos DIR`` nothing is simulated: the table is read from the demo files
+``DIR/<robot>_<controller>.hdf5`` that ``xrobot collect`` wrote, whose every attempt (kept or not)
+ran the same expert with the same episode seeds; a task's episodes are its attempts, its lengths
+those of the kept demos, e.g.
+
+    python scripts/expert_table.py --robots all --controllers osc,joint --from-demos data
 """
 
 from __future__ import annotations
@@ -50,6 +57,29 @@ def measure(robot: str, controller: str, task: int, episodes: int, seed: int, en
             "max_length": int(max(lens)), "steps": int(sum(lens)), "seconds": time.time() - t0}
 
 
+def from_demos(path: Path, tasks: list[int]) -> list[dict]:
+    """The expert's record in one demo file: per task, its attempts, successes and instabilities
+    (the file's collection statistics) and the kept demos' lengths."""
+    from xrobot.data import schema as S
+    from xrobot.data.hdf5 import DemoFile
+
+    with DemoFile(path) as f:
+        stats, lengths = f.stats(), {}
+        for _, g in f.iter_demos(tasks):
+            lengths.setdefault(int(g.attrs[S.DEMO_TASK]), []).append(int(g.attrs[S.NUM_SAMPLES]))
+        out = []
+        for k in tasks:
+            st = stats.get(k)
+            if st is None or not st.attempts:
+                continue
+            lens = lengths.get(k, [0])
+            out.append({"robot": f.robot, "controller": f.controller, "task": k, "episodes": st.attempts,
+                        "seed": int(f.attrs.get(S.FILE_SEED, 0)), "success": st.attempts - st.failures - st.unstable,
+                        "unstable": st.unstable, "mean_length": float(np.mean(lens)), "max_length": int(max(lens)),
+                        "steps": int(sum(lens)) * st.attempts // max(len(lens), 1), "seconds": None})
+        return out
+
+
 def markdown(results: list[dict]) -> str:
     """One row per robot and controller: success per task and over all its tasks."""
     from xrobot.arm.envs.tasks import block_xy
@@ -63,10 +93,11 @@ def markdown(results: list[dict]) -> str:
         rows = {r["task"]: r for r in results if (r["robot"], r["controller"]) == (robot, controller)}
         cells = [f"{rows[k]['success']}/{rows[k]['episodes']}" if k in rows else "—" for k in tasks]
         ok, n = sum(r["success"] for r in rows.values()), sum(r["episodes"] for r in rows.values())
-        steps, secs = sum(r["steps"] for r in rows.values()), sum(r["seconds"] for r in rows.values())
-        mean_len = steps / n
+        steps = sum(r["steps"] for r in rows.values())
+        timed = all(r["seconds"] is not None for r in rows.values())
+        rate = f"{steps / max(sum(r['seconds'] for r in rows.values()), 1e-9):.0f}" if timed else "—"
         lines.append(f"| {robot} | {controller} | {' | '.join(cells)} | {ok}/{n} ({ok / n:.0%}) | "
-                     f"{sum(r['unstable'] for r in rows.values())} | {mean_len:.1f} | {steps / max(secs, 1e-9):.0f} |")
+                     f"{sum(r['unstable'] for r in rows.values())} | {steps / n:.1f} | {rate} |")
     return "\n".join(lines)
 
 
@@ -80,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=20, help="episodes per task")
     ap.add_argument("--seed", type=int, default=0, help="base seed (as xrobot collect --seed)")
     ap.add_argument("--results", default=None, help="JSON-lines file: append each finished task, skip those in it")
+    ap.add_argument("--from-demos", default=None, metavar="DIR",
+                    help="simulate nothing: read the table from the demo files DIR/<robot>_<controller>.hdf5")
     a = ap.parse_args(argv)
 
     from xrobot.arm.envs.lift import EnvSpec, make_env
@@ -95,6 +128,18 @@ def main(argv: list[str] | None = None) -> int:
     except XRobotError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+
+    if a.from_demos is not None:
+        from xrobot.arm.collect import default_demo_path
+
+        try:
+            shown = [r for s in specs for r in from_demos(default_demo_path(s.robot, s.controller, a.from_demos), tasks)]
+        except XRobotError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(f"\nscripted expert, every attempt of the collections in {a.from_demos}, tasks {a.tasks}\n")
+        print(markdown(shown))
+        return 0
 
     results: list[dict] = []
     path = Path(a.results) if a.results else None

@@ -294,3 +294,26 @@ def test_demo_shortcuts_finds_the_key_that_copies_the_action(tmp_path, capsys):
     assert row.startswith(f"| {path} | 6 | 240 | robot0_eef_pos 0.")  # the best-fitting key first
     assert shortcuts.main([str(tmp_path / "none.hdf5")]) == 2
     assert "no such demo file" in capsys.readouterr().err
+
+
+def test_expert_table_from_demos_reads_every_attempt_of_a_collection(small_collection, capsys):
+    """``--from-demos`` tabulates a collection's own record (attempts, successes, the kept demos'
+    lengths) without simulating; a missing file is a one-line refusal."""
+    from xrobot.data.hdf5 import DemoFile
+
+    mod = _load("expert_table")
+    rows = mod.from_demos(small_collection.path, [0, 4, 8])
+    assert [r["task"] for r in rows] == [0, 4]  # task 8 was not collected
+    with DemoFile(small_collection.path) as f:
+        stats = f.stats()
+        lengths = [int(g.attrs["num_samples"]) for _, g in f.iter_demos([4])]
+    four = rows[1]
+    assert (four["episodes"], four["success"]) == (stats[4].attempts, stats[4].attempts - stats[4].failures
+                                                   - stats[4].unstable)
+    assert four["robot"] == "UR5e" and four["controller"] == "osc" and four["mean_length"] == np.mean(lengths)
+    table = mod.markdown(rows)
+    assert f"| UR5e | osc | {rows[0]['success']}/{rows[0]['episodes']} |" in table and table.rstrip().endswith("| — |")
+    assert mod.main(["--robots", "UR5e", "--tasks", "0,4", "--from-demos", str(small_collection.path.parent)]) == 0
+    assert "| UR5e | osc |" in capsys.readouterr().out
+    assert mod.main(["--robots", "Panda", "--from-demos", str(small_collection.path.parent)]) == 2
+    assert "Panda_osc.hdf5' does not exist" in capsys.readouterr().err
