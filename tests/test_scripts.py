@@ -317,3 +317,26 @@ def test_expert_table_from_demos_reads_every_attempt_of_a_collection(small_colle
     assert "| UR5e | osc |" in capsys.readouterr().out
     assert mod.main(["--robots", "Panda", "--from-demos", str(small_collection.path.parent)]) == 2
     assert "Panda_osc.hdf5' does not exist" in capsys.readouterr().err
+
+
+def test_robot_matrix_figures_draws_a_heatmap_per_controller_and_variant_and_keeps_foreign_files(tmp_path, capsys):
+    """The figures script turns a robots table's cells into one SVG per controller and variant,
+    replaces only files it wrote, and refuses a directory that is not a robots table."""
+    import xml.etree.ElementTree as ET
+    from types import SimpleNamespace
+
+    from xrobot.table import Variant
+
+    mod = _load("robot_matrix_figures")
+    default, retarget = Variant("default recipe", recipe="default"), Variant("kinematic retargeting")
+    cell = lambda c, a, b, v, rate: SimpleNamespace(row={"controller": c, "src": a, "tgt": b}, variant=v,
+                                                    metrics={"success_rate": rate, "source_success_rate": 0.9})
+    run = SimpleNamespace(cells=[cell("joint", "Panda", "IIWA", default, 0.8), cell("joint", "IIWA", "Panda", default, 0.6),
+                                 cell("joint", "Panda", "IIWA", retarget, 0.3)])
+    svgs = mod.figures(run)
+    assert sorted(svgs) == ["robots-joint-default-recipe.svg", "robots-joint-kinematic-retargeting.svg"]
+    numbers = [t.text for t in ET.fromstring(svgs["robots-joint-default-recipe.svg"]).iter("{http://www.w3.org/2000/svg}text")]
+    assert {"0.80", "0.60", "0.90"} <= set(numbers)
+    assert mod.main([str(tmp_path), "--out", str(tmp_path / "figs")]) == 2
+    assert "not an xrobot table directory" in capsys.readouterr().err
+    assert not (tmp_path / "figs").exists()

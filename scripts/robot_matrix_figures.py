@@ -1,0 +1,90 @@
+#!/usr/bin/env python
+"""The heatmaps of finished robot matrices (``xrobot table robots``) as SVG files, for pages
+outside the table directory (the documentation's), e.g.
+
+    python scripts/robot_matrix_figures.py runs/tables/robots-osc_matrix runs/tables/robots-joint_matrix \
+        --out docs/figures
+
+writes ``robots-<controller>-<variant>.svg`` per controller and variant of each table: the same
+heatmap ``table.html`` draws (:func:`xrobot.arm.matrix.heatmap_svg`), from every finished cell
+(every seed and target the table directory holds). Nothing is run. A file is replaced only when
+an earlier run of this script wrote it (its first line says so); any other is refused in one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+#: The first line of every SVG this script writes: a rerun replaces such a file, and no other.
+MARK = "<!-- written by scripts/robot_matrix_figures.py; a rerun replaces this file -->"
+
+
+def finished_run(table_dir: Path):
+    """The robot-matrix table in ``table_dir`` with every finished cell's metrics read."""
+    import xrobot.arm.tables  # noqa: F401  (registers the robot's tables)
+    from xrobot.errors import XRobotError
+    from xrobot.safeio import read_json
+    from xrobot.table import get_table, plan_table
+    from xrobot.table.owner import TABLE_MANIFEST
+    from xrobot.table.run import run_table
+
+    manifest = table_dir / TABLE_MANIFEST
+    if not manifest.is_file():
+        raise XRobotError(f"{str(table_dir)!r} is not an xrobot table directory (no {TABLE_MANIFEST})")
+    spec = read_json(manifest, what="table manifest")
+    if spec.get("table") != "robots":
+        raise XRobotError(f"{str(table_dir)!r} holds table {spec.get('table')!r}, not 'robots'")
+    found = [re.fullmatch(r"target(\d+)_seed(\d+)", p.name) for p in table_dir.glob("*/*") if p.is_dir()]
+    seeds = sorted({int(m.group(2)) for m in found if m}) or None
+    targets = sorted({int(m.group(1)) for m in found if m}) or None
+    run = plan_table(get_table("robots"), spec["protocol"], seeds=seeds, targets=targets, out=table_dir,
+                     device="cpu", rows=spec["rows"])
+    return run_table(run, report_only=True)
+
+
+def figures(run) -> dict[str, str]:
+    """``{file name: SVG}``: one heatmap per controller and variant of ``run``'s pair cells."""
+    from xrobot.arm.matrix import MATRIX_ROBOTS, heatmap_svg, robot_matrix
+
+    out = {}
+    pairs = [c for c in run.cells if "src" in c.row and "tgt" in c.row]
+    for controller in dict.fromkeys(c.row["controller"] for c in pairs):
+        for variant in dict.fromkeys(c.variant.label for c in pairs if c.row["controller"] == controller):
+            chosen = [c for c in pairs if c.row["controller"] == controller and c.variant.label == variant]
+            slug = re.sub(r"[^a-z0-9]+", "-", variant.lower()).strip("-")
+            out[f"robots-{controller}-{slug}.svg"] = heatmap_svg(f"{controller}: {variant}",
+                                                                robot_matrix(chosen, MATRIX_ROBOTS))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tables", nargs="+", help="robot-matrix table directories (xrobot table robots --out)")
+    ap.add_argument("--out", required=True, help="directory to write the SVG files into")
+    a = ap.parse_args(argv)
+
+    from xrobot.errors import XRobotError
+    from xrobot.safeio import check_out_path, write_text_atomic
+
+    try:
+        out = check_out_path("--out", a.out)
+        files = {name: svg for t in a.tables for name, svg in figures(finished_run(Path(t))).items()}
+        for name in files:
+            path = out / name
+            if path.exists() and not path.read_text(errors="replace").startswith(MARK):
+                raise XRobotError(f"--out {str(path)!r} exists and was not written by this script; give another --out")
+    except XRobotError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    for name, svg in files.items():
+        write_text_atomic(out / name, MARK + "\n" + svg + "\n")
+        print(out / name)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
