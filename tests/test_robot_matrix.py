@@ -86,7 +86,11 @@ def test_the_robots_table_runs_each_controllers_calibration_and_writes_the_matri
                      ("joint Panda -> IIWA", "default recipe"), ("joint Panda -> IIWA", "kinematic retargeting")}
     for c in run.cells:
         assert (c.config.src, c.config.tgt, c.config.controller) == (c.row["src"], c.row["tgt"], c.row["controller"])
-        assert c.config.demos == 100 and c.config.align_epochs == 30 and c.target == 4 and c.config.source_episodes == 10
+        assert c.config.demos == 100 and c.target == 4 and c.config.source_episodes == 10
+        if c.row["controller"] == "osc":  # the --quick run's training; joint pairs: the 100-demos protocol's
+            assert (c.config.align_epochs, c.config.max_steps_per_epoch, c.config.min_steps_per_epoch) == (30, 150, 30)
+        elif c.variant.label == "default recipe":
+            assert (c.config.align_epochs, c.config.adapt_epochs, c.config.max_steps_per_epoch) == (25, 20, None)
     rates = {"osc Panda -> IIWA": 0.9, "osc IIWA -> Panda": 0.4, "joint Panda -> IIWA": 0.55}
     for c in run.cells:
         calib = c.variant.label != "default recipe"

@@ -18,6 +18,13 @@ SHARED_FEATURE_LABEL = "shared-feature BC (no alignment)"
 #: source policy sees the cube's full state as the shadow builds it.
 RETARGET = Variant("kinematic retargeting", {"method": "retarget", "cube_state": "full"})
 
+def _matrix_row_options(row: Mapping[str, Any]) -> dict[str, Any]:
+    """The matrix protocol's joint-control pairs: the 100-demos protocol's training."""
+    if row.get("controller") == "joint":
+        return {"align_epochs": 25, "adapt_epochs": 20, "max_steps_per_epoch": None, "min_steps_per_epoch": None}
+    return {}
+
+
 PROTOCOLS = {p.name: p for p in (
     Protocol("paper", "the paper's: 600 demos per task and robot, 20 + 20 epochs (the preset's), 50 zero-shot and "
                       "20 source episodes per cell, nine seeds x three target tasks (0, 4, 8)",
@@ -31,14 +38,18 @@ PROTOCOLS = {p.name: p for p in (
                       "source episode per cell, one seed x one target task (4)",
              {"demos": 3, "align_epochs": 2, "adapt_epochs": 2, "max_steps_per_epoch": 5, "episodes": 2,
               "source_episodes": 1, "video": 0}, (0,), 1),
-    # The --quick run's training scale (xrobot.arm.cli.QUICK), which transferred Sawyer -> UR5e on
-    # task 4 under both controllers, over the 100-demo files: under joint control 30 demos at these
-    # steps fell short on one seed of three (docs/results-joint.md, "The quick run under joint control").
-    Protocol("matrix", "the robot matrix's on this machine: 100 demos per task and robot, 30 alignment epochs of "
-                       "at most 150 steps and 20 adaptation epochs of 30 to 150 steps (the --quick run's training), "
-                       "20 zero-shot and 10 source episodes per cell, one seed x one target task (4) per ordered pair",
+    # Under OSC the --quick run's training (xrobot.arm.cli.QUICK), which transferred Sawyer -> UR5e
+    # on task 4, over the 100-demo files. Under joint control that scale leaves the source robot's
+    # own imitation at 0.0-0.4 (docs/results-robots.md), so joint pairs train at the 100-demos
+    # protocol's scale, where the joint default transferred Sawyer -> UR5e (docs/results-joint.md).
+    Protocol("matrix", "the robot matrix's on this machine: 100 demos per task and robot; under OSC the --quick "
+                       "run's training (30 alignment epochs of at most 150 steps, 20 adaptation epochs of 30 to 150 "
+                       "steps), under joint control the 100-demos protocol's (25 alignment and 20 adaptation epochs, "
+                       "every epoch a full pass); 20 zero-shot and 10 source episodes per cell, one seed x one "
+                       "target task (4) per ordered pair",
              {"demos": 100, "align_epochs": 30, "adapt_epochs": 20, "max_steps_per_epoch": 150,
-              "min_steps_per_epoch": 30, "episodes": 20, "source_episodes": 10, "video": 0}, (0,), 1),
+              "min_steps_per_epoch": 30, "episodes": 20, "source_episodes": 10, "video": 0}, (0,), 1,
+             row_options=_matrix_row_options),
     Protocol("100-demos", "the joint-control tables' scale: 100 demos per task and robot, 25 alignment and 20 "
                           "adaptation epochs (every epoch a full pass over the data), 30 zero-shot and 20 source "
                           "episodes per cell, four seeds x three target tasks (0, 4, 8)",
