@@ -7,7 +7,7 @@ outside the table directory (the documentation's), e.g.
 
 writes ``robots-<controller>-<variant>.svg`` per controller and variant of each table: the same
 heatmap ``table.html`` draws (:func:`xrobot.arm.matrix.heatmap_svg`), from every finished cell
-(every seed and target the table directory holds). Nothing is run. A file is replaced only when
+(every seed and target the table directory holds, or ``--seeds`` only). Nothing is run. A file is replaced only when
 an earlier run of this script wrote it (its first line says so); any other is refused in one line.
 """
 
@@ -22,8 +22,9 @@ from pathlib import Path
 MARK = "<!-- written by scripts/robot_matrix_figures.py; a rerun replaces this file -->"
 
 
-def finished_run(table_dir: Path):
-    """The robot-matrix table in ``table_dir`` with every finished cell's metrics read."""
+def finished_run(table_dir: Path, seeds: list[int] | None = None):
+    """The robot-matrix table in ``table_dir`` with every finished cell's metrics read, of
+    ``seeds`` only when given."""
     import xrobot.arm.tables  # noqa: F401  (registers the robot's tables)
     from xrobot.errors import XRobotError
     from xrobot.safeio import read_json
@@ -38,7 +39,7 @@ def finished_run(table_dir: Path):
     if spec.get("table") != "robots":
         raise XRobotError(f"{str(table_dir)!r} holds table {spec.get('table')!r}, not 'robots'")
     found = [re.fullmatch(r"target(\d+)_seed(\d+)", p.name) for p in table_dir.glob("*/*") if p.is_dir()]
-    seeds = sorted({int(m.group(2)) for m in found if m}) or None
+    seeds = seeds or sorted({int(m.group(2)) for m in found if m}) or None
     targets = sorted({int(m.group(1)) for m in found if m}) or None
     run = plan_table(get_table("robots"), spec["protocol"], seeds=seeds, targets=targets, out=table_dir,
                      device="cpu", rows=spec["rows"])
@@ -64,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("tables", nargs="+", help="robot-matrix table directories (xrobot table robots --out)")
     ap.add_argument("--out", required=True, help="directory to write the SVG files into")
+    ap.add_argument("--seeds", default=None, help="only these seeds' cells, e.g. 0 (default: every seed found)")
     a = ap.parse_args(argv)
 
     from xrobot.errors import XRobotError
@@ -71,7 +73,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         out = check_out_path("--out", a.out)
-        files = {name: svg for t in a.tables for name, svg in figures(finished_run(Path(t))).items()}
+        from xrobot.table.cli import _ints
+
+        seeds = _ints("--seeds", a.seeds)
+        files = {name: svg for t in a.tables for name, svg in figures(finished_run(Path(t), seeds)).items()}
         for name in files:
             path = out / name
             if path.exists() and not path.read_text(errors="replace").startswith(MARK):
