@@ -5,18 +5,23 @@ outside the table directory (the documentation's), e.g.
     python scripts/robot_matrix_figures.py runs/tables/robots-osc_matrix runs/tables/robots-joint_matrix \
         --out docs/figures
 
-writes ``robots-<controller>-<variant>.svg`` per controller and variant of each table: the same
-heatmap ``table.html`` draws (:func:`xrobot.arm.matrix.heatmap_svg`), from every finished cell
-(every seed and target the table directory holds, or ``--seeds`` only). Nothing is run. A file is replaced only when
-an earlier run of this script wrote it (its first line says so); any other is refused in one line.
+writes ``robots-<controller>-<variant>.svg`` per controller and variant: the same heatmap
+``table.html`` draws (:func:`xrobot.arm.matrix.heatmap_svg`), from every finished cell (every seed
+and target the inputs hold, or ``--seeds`` only). An input is a table directory or a table's
+``cells.csv`` (one line per finished cell), so that a matrix whose cells ran on several machines,
+or whose run directories are gone, is drawn from the cells' records; a cell given twice is refused.
+Nothing is run. A file is replaced only when an earlier run of this script wrote it (its first
+line says so); any other is refused in one line.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import re
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 #: The first line of every SVG this script writes: a rerun replaces such a file, and no other.
 MARK = "<!-- written by scripts/robot_matrix_figures.py; a rerun replaces this file -->"
@@ -46,12 +51,68 @@ def finished_run(table_dir: Path, seeds: list[int] | None = None):
     return run_table(run, report_only=True)
 
 
-def figures(run) -> dict[str, str]:
-    """``{file name: SVG}``: one heatmap per controller and variant of ``run``'s pair cells."""
+def cells_from_csv(path: Path, seeds: list[int] | None = None) -> list[SimpleNamespace]:
+    """The finished pair cells a robots table's ``cells.csv`` records (of ``seeds`` only when
+    given), as objects with the ``row``, ``variant``, ``seed``, ``target`` and ``metrics`` that
+    :func:`figures` reads; a row label that is no pair of the robots table is refused."""
+    import xrobot.arm.tables  # noqa: F401  (registers the robot's tables)
+    from xrobot.errors import XRobotError, bad_choice
+    from xrobot.table import get_family, get_table
+
+    table = get_table("robots")
+    rows = {get_family(table.family).row_label(r): r for r in table.rows}
+    cells = []
+    with open(path, newline="") as fh:
+        for line in csv.DictReader(fh):
+            if not {"row", "variant", "seed", "target", "success_rate"} <= set(line):
+                raise XRobotError(f"{str(path)!r} is not a table's cells.csv (it needs the columns row, variant, "
+                                  "seed, target and success_rate)")
+            if line["row"] not in rows:
+                raise bad_choice(f"row of {path}", line["row"], list(rows))
+            if seeds is not None and int(line["seed"]) not in seeds:
+                continue
+            metrics = {"success_rate": float(line["success_rate"])}
+            if line.get("source_success_rate"):
+                metrics["source_success_rate"] = float(line["source_success_rate"])
+            cells.append(SimpleNamespace(row=dict(rows[line["row"]]), variant=SimpleNamespace(label=line["variant"]),
+                                         seed=int(line["seed"]), target=int(line["target"]), metrics=metrics))
+    return cells
+
+
+def finished_cells(path: Path, seeds: list[int] | None = None) -> list:
+    """The finished cells of a table directory or of a ``cells.csv`` file."""
+    from xrobot.errors import XRobotError
+
+    if not path.exists():
+        raise XRobotError(f"{str(path)!r} does not exist; give a robots table directory or its cells.csv")
+    if path.is_file() and path.suffix == ".csv":
+        return cells_from_csv(path, seeds)
+    return [c for c in finished_run(path, seeds).cells if c.metrics]
+
+
+def merged_cells(paths: list[Path], seeds: list[int] | None = None) -> list:
+    """Every input's finished cells; a cell (row, variant, seed, target) in two inputs is refused."""
+    from xrobot.errors import XRobotError
+
+    seen: dict[tuple, Path] = {}
+    out = []
+    for path in paths:
+        for c in finished_cells(path, seeds):
+            key = (c.row.get("controller"), c.row.get("src"), c.row.get("tgt"), c.variant.label, c.seed, c.target)
+            if key in seen:
+                raise XRobotError(f"cell {key[0]} {key[1]} -> {key[2]}, {key[3]!r}, seed {key[4]}, target {key[5]} "
+                                  f"is in both {str(seen[key])!r} and {str(path)!r}; give each cell once")
+            seen[key] = path
+            out.append(c)
+    return out
+
+
+def figures(cells) -> dict[str, str]:
+    """``{file name: SVG}``: one heatmap per controller and variant of the finished pair cells."""
     from xrobot.arm.matrix import MATRIX_ROBOTS, heatmap_svg, robot_matrix
 
     out = {}
-    pairs = [c for c in run.cells if "src" in c.row and "tgt" in c.row]
+    pairs = [c for c in cells if "src" in c.row and "tgt" in c.row]
     for controller in dict.fromkeys(c.row["controller"] for c in pairs):
         for variant in dict.fromkeys(c.variant.label for c in pairs if c.row["controller"] == controller):
             chosen = [c for c in pairs if c.row["controller"] == controller and c.variant.label == variant]
@@ -63,7 +124,8 @@ def figures(run) -> dict[str, str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("tables", nargs="+", help="robot-matrix table directories (xrobot table robots --out)")
+    ap.add_argument("tables", nargs="+", type=Path,
+                    help="robot-matrix table directories (xrobot table robots --out) or their cells.csv files")
     ap.add_argument("--out", required=True, help="directory to write the SVG files into")
     ap.add_argument("--seeds", default=None, help="only these seeds' cells, e.g. 0 (default: every seed found)")
     a = ap.parse_args(argv)
@@ -76,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         from xrobot.table.cli import _ints
 
         seeds = _ints("--seeds", a.seeds)
-        files = {name: svg for t in a.tables for name, svg in figures(finished_run(Path(t), seeds)).items()}
+        files = figures(merged_cells(a.tables, seeds))
         for name in files:
             path = out / name
             if path.exists() and not path.read_text(errors="replace").startswith(MARK):

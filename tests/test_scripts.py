@@ -333,10 +333,52 @@ def test_robot_matrix_figures_draws_a_heatmap_per_controller_and_variant_and_kee
                                                     metrics={"success_rate": rate, "source_success_rate": 0.9})
     run = SimpleNamespace(cells=[cell("joint", "Panda", "IIWA", default, 0.8), cell("joint", "IIWA", "Panda", default, 0.6),
                                  cell("joint", "Panda", "IIWA", retarget, 0.3)])
-    svgs = mod.figures(run)
+    svgs = mod.figures(run.cells)
     assert sorted(svgs) == ["robots-joint-default-recipe.svg", "robots-joint-kinematic-retargeting.svg"]
     numbers = [t.text for t in ET.fromstring(svgs["robots-joint-default-recipe.svg"]).iter("{http://www.w3.org/2000/svg}text")]
     assert {"0.80", "0.60", "0.90"} <= set(numbers)
     assert mod.main([str(tmp_path), "--out", str(tmp_path / "figs")]) == 2
     assert "not an xrobot table directory" in capsys.readouterr().err
     assert not (tmp_path / "figs").exists()
+
+
+def test_robot_matrix_figures_reads_cells_csv_and_merges_inputs(tmp_path, capsys):
+    """A robots table's ``cells.csv`` (as the table writes it) gives back its cells' rates; inputs
+    from two machines merge into one heatmap; a cell given twice and a file that is no table's
+    cells.csv are one-line refusals that write nothing."""
+    import xml.etree.ElementTree as ET
+
+    import xrobot.arm.tables  # noqa: F401
+    from xrobot.table import get_table, plan_table
+    from xrobot.table.report import write_table
+
+    mod = _load("robot_matrix_figures")
+
+    def table_csv(name, pairs, rate):
+        run = plan_table(get_table("robots"), "quick", out=tmp_path / name, device="cpu",
+                         rows=[f"joint {a} -> {b}" for a, b in pairs])
+        for c in run.cells:
+            if c.variant.label == "default recipe":
+                c.metrics = {"success_rate": rate, "source_success_rate": 0.95,
+                             "evaluation": {"outcomes": {"success": 1, "missed": 1}}}
+        write_table(run)
+        return tmp_path / name / "cells.csv"
+
+    first, second = table_csv("a", [("Panda", "IIWA")], 0.8), table_csv("b", [("IIWA", "Panda")], 0.65)
+    cells = mod.cells_from_csv(first)
+    assert [(c.row, c.variant.label, c.seed, c.target, c.metrics) for c in cells] == [
+        ({"controller": "joint", "src": "Panda", "tgt": "IIWA"}, "default recipe", 0, 4,
+         {"success_rate": 0.8, "source_success_rate": 0.95})]
+    assert mod.cells_from_csv(first, seeds=[1]) == []
+    assert mod.main([str(first), str(second), "--out", str(tmp_path / "figs")]) == 0
+    svg = (tmp_path / "figs" / "robots-joint-default-recipe.svg").read_text()
+    numbers = [t.text for t in ET.fromstring(svg.split("\n", 1)[1]).iter("{http://www.w3.org/2000/svg}text")]
+    assert {"0.80", "0.65", "0.95"} <= set(numbers)
+    capsys.readouterr()
+    assert mod.main([str(first), str(first), "--out", str(tmp_path / "again")]) == 2
+    assert "is in both" in capsys.readouterr().err and not (tmp_path / "again").exists()
+    (tmp_path / "other.csv").write_text("a,b\n1,2\n")
+    assert mod.main([str(tmp_path / "other.csv"), "--out", str(tmp_path / "again")]) == 2
+    assert "is not a table's cells.csv" in capsys.readouterr().err
+    assert mod.main([str(tmp_path / "missing.csv"), "--out", str(tmp_path / "again")]) == 2
+    assert "does not exist" in capsys.readouterr().err and not (tmp_path / "again").exists()
