@@ -62,20 +62,27 @@ def cells_from_csv(path: Path, seeds: list[int] | None = None) -> list[SimpleNam
     table = get_table("robots")
     rows = {get_family(table.family).row_label(r): r for r in table.rows}
     cells = []
-    with open(path, newline="") as fh:
-        for line in csv.DictReader(fh):
-            if not {"row", "variant", "seed", "target", "success_rate"} <= set(line):
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            if not {"row", "variant", "seed", "target", "success_rate"} <= set(reader.fieldnames or ()):
                 raise XRobotError(f"{str(path)!r} is not a table's cells.csv (it needs the columns row, variant, "
                                   "seed, target and success_rate)")
-            if line["row"] not in rows:
-                raise bad_choice(f"row of {path}", line["row"], list(rows))
-            if seeds is not None and int(line["seed"]) not in seeds:
-                continue
-            metrics = {"success_rate": float(line["success_rate"])}
-            if line.get("source_success_rate"):
-                metrics["source_success_rate"] = float(line["source_success_rate"])
-            cells.append(SimpleNamespace(row=dict(rows[line["row"]]), variant=SimpleNamespace(label=line["variant"]),
-                                         seed=int(line["seed"]), target=int(line["target"]), metrics=metrics))
+            for line in reader:
+                if line["row"] not in rows:
+                    raise bad_choice(f"row of {path}", line["row"], list(rows))
+                try:
+                    seed, target = int(line["seed"]), int(line["target"])
+                    metrics = {"success_rate": float(line["success_rate"])}
+                    if line.get("source_success_rate"):
+                        metrics["source_success_rate"] = float(line["source_success_rate"])
+                except (TypeError, ValueError) as e:
+                    raise XRobotError(f"{str(path)!r} line {reader.line_num}: not a cell's numbers ({e})") from None
+                if seeds is None or seed in seeds:
+                    cells.append(SimpleNamespace(row=dict(rows[line["row"]]), seed=seed, target=target,
+                                                 variant=SimpleNamespace(label=line["variant"]), metrics=metrics))
+    except UnicodeDecodeError:
+        raise XRobotError(f"{str(path)!r} is not a table's cells.csv (not text)") from None
     return cells
 
 

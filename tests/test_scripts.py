@@ -380,5 +380,12 @@ def test_robot_matrix_figures_reads_cells_csv_and_merges_inputs(tmp_path, capsys
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     assert mod.main([str(tmp_path / "other.csv"), "--out", str(tmp_path / "again")]) == 2
     assert "is not a table's cells.csv" in capsys.readouterr().err
+    (tmp_path / "header.csv").write_text("a,b\n")  # no cell line: still no table's file
+    assert mod.main([str(tmp_path / "header.csv"), "--out", str(tmp_path / "again")]) == 2
+    assert "is not a table's cells.csv" in capsys.readouterr().err
+    bad = first.read_text().replace(",0,4,", ",zero,4,", 1)
+    (tmp_path / "bad.csv").write_text(bad)
+    assert mod.main([str(tmp_path / "bad.csv"), "--out", str(tmp_path / "again")]) == 2
+    assert "line 2: not a cell's numbers" in capsys.readouterr().err
     assert mod.main([str(tmp_path / "missing.csv"), "--out", str(tmp_path / "again")]) == 2
     assert "does not exist" in capsys.readouterr().err and not (tmp_path / "again").exists()
