@@ -142,9 +142,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         out = check_out_path("--out", a.out)
-        from xrobot.table.cli import _ints
+        from xrobot.options import int_list
 
-        seeds = _ints("--seeds", a.seeds)
+        seeds = int_list("--seeds", a.seeds)
         files = figures(merged_cells(a.tables, seeds))
         for name in files:
             path = out / name

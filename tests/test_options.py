@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import pytest
 
 from xrobot.errors import XRobotError
-from xrobot.options import add_options, field_docs, given_options, non_default_options, option
+from xrobot.options import add_options, field_docs, given_options, int_list, non_default_options, option
 
 
 @dataclass
@@ -278,3 +278,15 @@ def test_every_command_takes_its_options_from_one_config():
             f = fields[action.dest]
             assert action.option_strings in ([option_flag(f)], []), (name, action.option_strings)
             assert docs.get(f.name) and action.help, f"`xrobot {name}`: {f.name} has no help"
+
+
+def test_int_list_reads_ranges_and_lists_and_refuses_the_rest_naming_the_flag():
+    assert int_list("--seeds", None) is None
+    assert int_list("--seeds", "0-3") == [0, 1, 2, 3]
+    assert int_list("--targets", "0,4,8") == [0, 4, 8]
+    assert int_list("--seeds", "0-2, 7") == [0, 1, 2, 7]
+    for text, says in (("3-1", "runs downwards"), ("a", "expected integers"), ("0-", "expected integers"),
+                       ("0-1000000", "1000001 values")):
+        with pytest.raises(XRobotError, match=says) as e:
+            int_list("--seeds", text)
+        assert str(e.value).startswith(f"--seeds {text!r}")

@@ -126,7 +126,7 @@ def test_table_controller_flag_picks_its_rows_and_refuses_a_controller_the_table
     planned.pop()
     md = (tmp_path / "j" / "table.md").read_text()
     assert "joint Panda -> IIWA" in md and "osc Panda -> IIWA" not in md
-    assert f"0 of {len(MATRIX_ROBOTS) * (len(MATRIX_ROBOTS) - 1)} pairs finished" in md
+    assert f"not run yet (none of the {len(MATRIX_ROBOTS) * (len(MATRIX_ROBOTS) - 1)} pairs" in md
     assert cli.main(["table", "robots", "--controller", "jnt", "--out", str(tmp_path / "x")]) == 2
     assert "unknown controller for table 'robots' 'jnt'; valid choices: osc, joint" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

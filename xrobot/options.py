@@ -40,7 +40,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 __all__ = ["option", "option_methods", "field_docs", "add_options", "add_command", "given_options", "non_default_options", "option_flag",
-           "config_differences", "config_from_dict"]
+           "config_differences", "config_from_dict", "int_list"]
 
 _META = "xrobot.option"
 
@@ -257,3 +257,30 @@ def config_from_dict(cls: type, data: Mapping) -> Any:
         raise XRobotError(f"unknown {cls.__name__} field(s) {', '.join(unknown)}; "
                           f"valid fields: {', '.join(sorted(known))}")
     return cls(**data)
+
+
+def int_list(flag: str, text: str | None) -> list[int] | None:
+    """A typed list of integers, ``"0-3"``, ``"0,4,8"`` or ``"0-2,7"``, as the integers (None stays None);
+    anything else is an :class:`~xrobot.errors.XRobotError` naming ``flag`` and the value."""
+    from xrobot.errors import XRobotError
+
+    if text is None:
+        return None
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, dash, hi = part.strip().partition("-")
+            first = int(lo)
+            last = int(hi) if dash else first  # "0-" is refused, not read as "0"
+            if last < first:
+                raise XRobotError(f"{flag} {text!r}: the range {part.strip()!r} is empty (it runs downwards); "
+                                  f"write it as {last}-{first}")
+            if last - first > 100_000:
+                raise XRobotError(f"{flag} {text!r}: the range {part.strip()!r} has {last - first + 1} values; "
+                                  f"expected a few integers such as '0-3' or '0,4,8'")
+            out.extend(range(first, last + 1))
+    except ValueError as e:
+        if isinstance(e, XRobotError):
+            raise
+        raise XRobotError(f"{flag} {text!r}: expected integers such as '0-3' or '0,4,8'") from None
+    return out

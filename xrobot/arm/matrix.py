@@ -112,9 +112,11 @@ def matrix_markdown(title: str, m: RobotMatrix) -> str:
     for i, r in enumerate(m.robots):
         lines.append(f"| **{r}** | " + " | ".join(cell(i, j) for j in range(len(m.robots))) + " |")
     mean, worst = m.mean(), m.worst()
-    lines += ["", f"Off-diagonal: {len(m.off_diagonal())} of {len(m.robots) * (len(m.robots) - 1)} pairs finished"
-              + ("" if mean is None else f", mean {mean:.2f}, worst {worst:.2f}") +
-              "; diagonal (italics): the source robot's own success on the target task."]
+    done, pairs = len(m.off_diagonal()), len(m.robots) * (len(m.robots) - 1)
+    # a column the table has not run yet (the calibration, say) reads as not run, not as failed
+    summary = (f"Off-diagonal: not run yet (none of the {pairs} pairs has a finished cell)" if mean is None else
+               f"Off-diagonal: {done} of {pairs} pairs finished, mean {mean:.2f}, worst {worst:.2f}")
+    lines += ["", summary + "; diagonal (italics): the source robot's own success on the target task."]
     return "\n".join(lines)
 
 

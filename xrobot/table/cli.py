@@ -8,31 +8,6 @@ import sys
 __all__ = ["add_table_command"]
 
 
-def _ints(flag: str, text: str | None) -> list[int] | None:
-    """``"0-3"``, ``"0,4,8"``, ``"0-2,7"`` -> the integers; None stays None."""
-    from xrobot.errors import XRobotError
-
-    if text is None:
-        return None
-    out: list[int] = []
-    try:
-        for part in text.split(","):
-            lo, _, hi = part.strip().partition("-")
-            first, last = int(lo), int(hi or lo)
-            if last < first:
-                raise XRobotError(f"{flag} {text!r}: the range {part.strip()!r} is empty (it runs downwards); "
-                                  f"write it as {last}-{first}")
-            if last - first > 100_000:
-                raise XRobotError(f"{flag} {text!r}: the range {part.strip()!r} has {last - first + 1} values; "
-                                  f"expected a few integers such as '0-3' or '0,4,8'")
-            out.extend(range(first, last + 1))
-    except ValueError as e:
-        if isinstance(e, XRobotError):
-            raise
-        raise XRobotError(f"{flag} {text!r}: expected integers such as '0-3' or '0,4,8'") from None
-    return out
-
-
 def add_table_command(subparsers) -> None:
     from xrobot.options import add_command
     from xrobot.table.run import TableConfig
@@ -48,7 +23,7 @@ def add_table_command(subparsers) -> None:
 
 def _cmd_table(args) -> int:
     from xrobot.errors import XRobotError
-    from xrobot.options import given_options
+    from xrobot.options import given_options, int_list
     from xrobot.table.report import write_table
     from xrobot.table.run import BACKENDS, TableConfig, plan_table, run_table
     from xrobot.table.spec import get_table
@@ -101,7 +76,7 @@ def _cmd_table(args) -> int:
         from pathlib import Path
 
         out = Path("runs") / "tables" / f"{table.name}-{cfg.controller}_{cfg.protocol}"
-    run = plan_table(table, cfg.protocol, _ints("--seeds", cfg.seeds), _ints("--targets", cfg.targets),
+    run = plan_table(table, cfg.protocol, int_list("--seeds", cfg.seeds), int_list("--targets", cfg.targets),
                      out, cfg.device, cfg.data_dir, rows)
     try:
         run_table(run, cfg.backend, cfg.jobs, cfg.address, cfg.report_only,
