@@ -160,6 +160,45 @@ def test_the_velocity_model_and_one_ik_step_invert_each_other(arms):
         np.testing.assert_allclose(follows[3:], moved[3:], atol=2e-3)  # radians per step
 
 
+def test_joint_angles_read_from_cos_and_sin_lie_in_the_joints_range():
+    """A Jaco joint whose range reaches past pi (its second, 0.82-5.46 rad) and a Panda one (its
+    sixth, up to 3.75) are read back on their own turn, not atan2's (-pi, pi]; a joint whose range
+    spans both turns (UR5e's +-2 pi) is read on the turn nearest the reference."""
+    from xrobot.arm.envs.spec import EnvSpec, env_args
+    from xrobot.arm.retarget.shadow import ArmModel
+
+    for robot, joint, value in (("Jaco", 1, 4.0), ("Jaco", 3, 5.5), ("Panda", 5, 3.5), ("Panda", 3, -3.0)):
+        arm = ArmModel.build(env_args(EnvSpec(robot=robot, controller="joint", task_id=4)))
+        q = arm.home.copy()
+        q[joint] = value
+        assert arm.range[0, joint] <= value <= arm.range[1, joint]
+        np.testing.assert_allclose(arm.angles(np.cos(q), np.sin(q)), q, atol=1e-12)
+        np.testing.assert_allclose(arm.angles(np.cos(q), np.sin(q), near=q + 0.3), q, atol=1e-12)
+        arm.env.close()
+    arm = ArmModel.build(env_args(EnvSpec(robot="UR5e", controller="joint", task_id=4)))
+    q = np.array([-4.0, 4.0, 0.5, -3.5, 3.3, 0.0])
+    np.testing.assert_allclose(arm.angles(np.cos(q), np.sin(q), near=q - 0.2), q, atol=1e-12)
+    np.testing.assert_allclose(arm.angles(np.cos(q), np.sin(q), near=np.zeros(6)),
+                               np.arctan2(np.sin(q), np.cos(q)), atol=1e-12)
+    arm.env.close()
+
+
+def test_the_velocity_model_turns_an_unlimited_joint_freely():
+    """Kinova3's odd joints turn without limit (MuJoCo: limited 0, range 0 0): the velocity model
+    moves them by the action like any joint, and stops only the limited joints at their limits."""
+    from xrobot.arm.envs.spec import EnvSpec, env_args
+    from xrobot.arm.retarget.shadow import ArmModel
+
+    arm = ArmModel.build(env_args(EnvSpec(robot="Kinova3", controller="joint", task_id=4)))
+    free = np.isinf(arm.range[1])
+    assert free.tolist() == [True, False, True, False, True, False, True]
+    step = 0.5 * arm.vel_per_action * arm.dt
+    np.testing.assert_allclose(arm.advance(np.zeros(7), np.full(7, 0.5)), step)
+    near = np.where(free, 3.1, arm.range[1] - 1e-4)  # past pi on a free joint: no wrap, no clip
+    np.testing.assert_allclose(arm.advance(near, np.ones(7)), np.where(free, near + 2 * step, arm.range[1]))
+    arm.env.close()
+
+
 def test_the_target_turns_a_tilt_back_to_its_start_orientation(arms):
     """With the shadow at rest, the target's command is the joint expert's orientation servo: an
     angular velocity of ``ori_gain`` times the tilt from the episode's start orientation, and no

@@ -3,7 +3,8 @@ target robot, by mink IK on both robots' MuJoCo models (never stepped).
 
 Per control step, from the target robot's flat state alone (:meth:`Retargeter.shadow_state`):
 
-1. the target's joint angles (from their cos / sin) give its grip site's pose by forward kinematics;
+1. the target's joint angles (from their cos / sin, each on the turn its joint's range allows:
+   :meth:`ArmModel.angles`) give its grip site's pose by forward kinematics;
 2. the shadow's arm is placed by IK so that its grip site has that position, and the orientation
    the target's has with the two grip frames' constant offset ``B = R_t,home^T R_s,home`` (the
    source's grip frame carried rigidly by the target's hand: at the robots' home poses, both
@@ -84,7 +85,11 @@ class ArmModel:
         arm = arm_joints(env)
         self.qpos_idx, self.dof_idx, self.dt = arm.qpos_idx, arm.dof_idx, arm.dt
         self.vel_per_action, self.q_fixed = arm.vel_per_action, arm.q_fixed
-        self.range = model.jnt_range[joints].T.copy()  # [2, n]: the arm's joint limits
+        # [2, n]: the arm's joint limits; a joint MuJoCo marks unlimited (Kinova3's continuous
+        # joints: limited=0, range 0 0) turns freely, not clipped to [0, 0]
+        self.range = model.jnt_range[joints].T.copy()
+        free = ~model.jnt_limited[joints].astype(bool)
+        self.range[0, free], self.range[1, free] = -np.inf, np.inf
         self.home = np.asarray(robot.robot_model.init_qpos, dtype=np.float64).copy()
         self.config = mink.Configuration(model, self.q_fixed)
         self.site_id = model.site(EEF_SITE).id
@@ -113,6 +118,19 @@ class ArmModel:
     @property
     def n(self) -> int:
         return len(self.qpos_idx)
+
+    def angles(self, cos: np.ndarray, sin: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
+        """The arm's joint angles from their cos and sin (a state's ``robot0_joint_pos_cos`` /
+        ``_sin``), each on the turn that lies in its joint's range and is nearest ``near`` (default
+        the home pose). ``atan2`` alone gives (-pi, pi], but a joint's range can reach past pi
+        (Jaco's second joint 0.82-5.46 rad, Panda's sixth up to 3.75): an angle read off the wrong
+        turn is outside its limits, and the IK step that starts there cannot move the arm."""
+        a = np.arctan2(np.asarray(sin, np.float64), np.asarray(cos, np.float64))
+        ref = self.home if near is None else np.asarray(near, np.float64)
+        a = a + 2 * np.pi * np.round((ref - a) / (2 * np.pi))  # the turn nearest ref
+        lo, hi = self.range
+        a = np.where(a < lo, a + 2 * np.pi, a)  # then into the range where the other turn is
+        return np.where(a > hi, a - 2 * np.pi, a)
 
     def _full(self, q_arm: np.ndarray) -> np.ndarray:
         q = self.q_fixed.copy()
@@ -256,9 +274,11 @@ class Retargeter:
         if s.shape != (self.tgt_layout.dim,):
             raise XRobotError(f"kinematic retargeting takes one target state of shape [{self.tgt_layout.dim}] "
                               f"per step, got {s.shape}")
-        q_t = np.arctan2(self._block(s, "robot0_joint_pos_sin"), self._block(s, "robot0_joint_pos_cos"))
+        q_t = self.tgt.angles(self._block(s, "robot0_joint_pos_cos"), self._block(s, "robot0_joint_pos_sin"),
+                              near=self._q_tgt_last)
         if self._q_tgt_last is None or np.max(np.abs(q_t - self._q_tgt_last)) > NEW_EPISODE_JUMP:
             self.reset()
+            q_t = self.tgt.angles(self._block(s, "robot0_joint_pos_cos"), self._block(s, "robot0_joint_pos_sin"))
         new_episode = self._q_tgt_last is None
         self.tgt.set(q_t)
         pose_t = self.tgt.site_pose()
