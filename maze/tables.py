@@ -100,6 +100,7 @@ class MazeFamily(Family):
     module = __name__
     columns = (("alignment MSE", lambda m: (m.get("alignment") or {}).get("alignment_mse")),
                ("paper's alignment MSE (Table 1)", lambda m: _paper_t1(m)),
+               ("RL success rise, last quarter of steps", lambda m: _rl_rise(m)),
                ("proxy check, target", lambda m: next(reversed(list(
                    m["proxy_check"]["domains"].values())))["success_rate"] if m.get("proxy_check") else None))
 
@@ -147,6 +148,18 @@ class MazeFamily(Family):
                                             action_noise=noise, progress=True))
             if res.interrupted:
                 raise KeyboardInterrupt
+
+
+def _rl_rise(metrics: Mapping[str, Any]) -> float | None:
+    """An RL-adapted cell's learning curve's rise over its last quarter of environment steps
+    (:func:`xrobot.methods.rl.training_rl.curve_rise`; near zero: flattened at the budget); None
+    for a zero-shot method."""
+    curve = ((metrics.get("phases") or {}).get("adapt") or {}).get("learning_curve")
+    if not curve:
+        return None
+    from xrobot.methods.rl.training_rl import curve_rise
+
+    return curve_rise(curve)
 
 
 def _paper_t1(metrics: Mapping[str, Any]) -> float | None:

@@ -22,6 +22,21 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 # -- maths ---------------------------------------------------------------------------------------
+def test_a_learning_curves_rise_is_its_last_quarter_over_the_quarter_before():
+    """A rising curve's rise is its last quarter's mean success minus the quarter before's; a flat
+    one's is zero; a zero-shot cell (no curve) has none, in the maze tables' column too."""
+    from maze.tables import _rl_rise
+    from xrobot.methods.rl.training_rl import curve_rise
+
+    pts = lambda ys: [{"env_steps": 2000 * (i + 1), "success_rate": y} for i, y in enumerate(ys)]
+    assert curve_rise(pts([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7])) == pytest.approx(0.2)  # 0.65 - 0.45
+    assert curve_rise(pts([0.1, 0.6, 0.6, 0.6, 0.6])) == pytest.approx(0.0)
+    assert curve_rise(pts([0.2, 0.5])) == pytest.approx(0.3)
+    assert curve_rise(pts([0.5])) is None and curve_rise([]) is None
+    assert _rl_rise({"phases": {"adapt": {"learning_curve": pts([0.0, 0.0, 1.0, 1.0])}}}) == pytest.approx(0.0)
+    assert _rl_rise({"phases": {"align": {}}}) is None and _rl_rise({}) is None
+
+
 def _walks(rng, n: int, length: int, dim: int = 4) -> list[np.ndarray]:
     return [np.cumsum(rng.normal(size=(length + int(rng.integers(5)), dim)), 0).astype(np.float32)
             for _ in range(n)]

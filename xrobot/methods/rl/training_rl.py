@@ -21,7 +21,7 @@ import numpy as np
 
 from xrobot.errors import XRobotError
 
-__all__ = ["RewardEnv", "train_rl", "require", "tracking_reward", "RL_MODEL_FILE", "RL_BUFFER_FILE",
+__all__ = ["RewardEnv", "train_rl", "require", "tracking_reward", "curve_rise", "RL_MODEL_FILE", "RL_BUFFER_FILE",
            "RL_CURVE_FILE"]
 
 RL_MODEL_FILE, RL_BUFFER_FILE, RL_CURVE_FILE = "rl_model.zip", "rl_buffer.pkl", "rl_curve.json"
@@ -69,6 +69,18 @@ class RewardEnv(_gym().Wrapper):
         s = self._norm(obs)
         info = {**info, "is_success": bool(info.get("success", False))}
         return s, float(self.reward(s, self.t)), terminated, truncated, info
+
+
+def curve_rise(curve: list[dict], key: str = "success_rate") -> float | None:
+    """How much a learning curve (:func:`train_rl`'s points) still rose at its end: the mean of
+    ``key`` over the last quarter of its points minus the mean over the quarter before (at least
+    one point each). Near zero, the curve has flattened at this budget; clearly above zero, more
+    environment steps would still pay. None for a curve of fewer than two points."""
+    if not curve or len(curve) < 2:
+        return None
+    q = max(1, len(curve) // 4)
+    values = [float(p[key]) for p in curve]
+    return float(np.mean(values[-q:]) - np.mean(values[-2 * q:-q]))
 
 
 def tracking_reward(expert_features: list[np.ndarray], encode_target: Callable[[np.ndarray], np.ndarray]):
