@@ -187,6 +187,12 @@ _ROWS = tuple({"setting": s, "maze": m} for s in ("O", "OA", "D", "MR") for m in
 _METHODS = tuple(Variant(m, {"method": m}) for m in ("ours", "ours-s", "gama"))
 
 
+#: The default recipe's objective on Maze-MR, which the target oracle keeps: a recipe's objective
+#: options are dropped when a column names another method (``xrobot.pipeline.recipes``), and the
+#: oracle is the default's ceiling only on the default's own model and objective.
+_MR_ORACLE_OBJECTIVE = {"align_loss": "mmd", "disc_grad_penalty": 1.0}
+
+
 def _paper_by_row(table: dict) -> dict:
     return {(f"{s} {m}", v): ref for (s, m), row in table.items() for v, ref in row.items()}
 
@@ -216,18 +222,30 @@ for _table in (
     Table("table1", "maze", "Table 1: alignment MSE of every method with a state map (the paper's beside it), "
                             "with each run's success (zero-shot; CCA and IfO after RL)",
           tuple(Variant(m, {"method": m}) for m in ("ours", "ours-s", "gama", "cca", "ifo")), _ROWS[:4],
-          _paper_by_row({k: {**PAPER_T2[k], **PAPER_T2_RL[k]} for k in PAPER_T1})),
+          _paper_by_row({k: {**PAPER_T2[k], **PAPER_T2_RL[k]} for k in PAPER_T1}),
+          success="success on the target (zero-shot; cca and ifo after RL)"),
     Table("table2-rl", "maze", "Table 2's CCA and IfO columns: success after RL adaptation in the target domain "
                                "(DDPG on App. C.4's tracking reward; not zero-shot)",
-          (Variant("cca", {"method": "cca"}), Variant("ifo", {"method": "ifo"})), _ROWS, _paper_by_row(PAPER_T2_RL)),
+          (Variant("cca", {"method": "cca"}), Variant("ifo", {"method": "ifo"})), _ROWS, _paper_by_row(PAPER_T2_RL),
+          success="success after RL in the target domain"),
     Table("table6", "maze", "Table 6: XIRL (TCC embedding, SAC on its goal-distance reward) beside the method, "
                             "Maze2D-O (equal to OA for XIRL)",
           tuple(Variant(m, {"method": m}) for m in ("ours", "ours-s", "xirl")),
-          tuple({"setting": "O", "maze": m} for m in ("umaze", "medium")), _paper_by_row(PAPER_T6)),
+          tuple({"setting": "O", "maze": m} for m in ("umaze", "medium")), _paper_by_row(PAPER_T6),
+          success="success on the target (zero-shot; xirl after RL)"),
     Table("fig8", "maze", "Figure 8: the demonstration-conditioned Transformer (Cond, zero-shot given the target "
                           "task's source demo) beside the method, Maze2D (the paper gives Fig. 8 as bars only: "
                           "no numbers to print beside ours)",
           tuple(Variant(m, {"method": m}) for m in ("ours", "ours-s", "cond")), _ROWS[:4]),
+    Table("maze-mr", "maze", "Maze-MR (point -> ant): the default recipe beside its ceiling, the target oracle "
+                             "(the same model and options trained on the ant's own target-goal demos), and the "
+                             "paper's ours-s",
+          (Variant("target oracle", {"method": "target-oracle", **_MR_ORACLE_OBJECTIVE}, recipe="default"),
+           Variant("default recipe", recipe="default"), Variant("ours-s", {"method": "ours-s"})),
+          tuple({"setting": "MR", "maze": m} for m in ("umaze", "medium")),
+          {**{(f"MR {m}", v): PAPER_T2[("MR", m)]["ours-s"] for m in ("umaze", "medium")
+              for v in ("default recipe", "ours-s")}},
+          success="success on the ant (zero-shot; the oracle on its own target-goal demos)"),
     Table("maze-recipes", "maze", "The recipes: the package's default against the paper's method",
           (Variant("default recipe", recipe="default"), Variant("paper recipe", recipe="paper")), _ROWS[:6]),
 ):

@@ -282,3 +282,38 @@ def test_a_column_reusing_a_column_the_table_lacks_is_refused(tmp_path):
                                           "which is not a column of the table; valid choices: ours$"):
         plan_table(bad, "quick", out=tmp_path / "t", device="cpu")
     assert not (tmp_path / "t").exists()
+
+
+def test_a_table_that_is_not_zero_shot_says_what_its_success_is(tmp_path):
+    """A table's ``success`` heads its success column and chart in table.md and table.html; a table
+    that sets none says "zero-shot success"."""
+    from xrobot.table import get_table
+    from xrobot.table.report import table_markdown
+
+    rl = get_table("table2-rl")
+    assert rl.success == "success after RL in the target domain"
+    run, page = _page_of(rl, {("O umaze", "cca"): 0.5}, tmp_path / "rl")
+    text = table_markdown(run)
+    assert "| row | variant | success after RL in the target domain | cells |" in text
+    assert "zero-shot success" not in text and "zero-shot success" not in page.lower()
+    assert ">success after RL in the target domain</text>" in page  # the chart's axis
+    _, plain = _page_of(TWO_CELLS, {("O umaze", "ours"): 0.5}, tmp_path / "plain")
+    assert ">zero-shot success</text>" in plain
+
+
+def test_the_maze_mr_oracle_is_the_default_recipe_on_the_ants_own_demos(tmp_path):
+    """The Maze-MR table's target-oracle cell is its default-recipe cell in every option but the
+    method (the recipe's objective would otherwise be dropped for another method), and the paper's
+    ours-s stands beside the default and the plain ours-s."""
+    from xrobot.table import get_table
+
+    table = get_table("maze-mr")
+    run = plan_table(table, "cpu", seeds=[0], out=tmp_path / "mr", device="cpu")
+    by = {(c.row_label, c.variant.label): c.config for c in run.cells}
+    for maze in ("umaze", "medium"):
+        oracle, default = by[(f"MR {maze}", "target oracle")], by[(f"MR {maze}", "default recipe")]
+        assert (oracle.method, default.method) == ("target-oracle", "ours-s")
+        differ = {k for k in vars(default) if k not in ("method", "out", "recipe_overrides") and getattr(oracle, k) != getattr(default, k)}
+        assert differ == set(), differ
+        assert default.align_loss == "mmd" and default.width == 256  # the recipe's objective, the CPU's width
+        assert table.paper[(f"MR {maze}", "default recipe")] == table.paper[(f"MR {maze}", "ours-s")]

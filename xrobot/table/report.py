@@ -72,7 +72,7 @@ def table_markdown(run: TableRun, command: str = "") -> str:
     if command:
         lines.append(f"Command: `{command}`")
     head = ["row"] if any(c.row_label for c in run.cells) else []
-    lines += ["", "| " + " | ".join(head + ["variant", "zero-shot success", "cells", "source's own success",
+    lines += ["", "| " + " | ".join(head + ["variant", run.table.success, "cells", "source's own success",
                                             *(label for label, _ in extra), "per cell (seed/target: rate)", "paper"])
               + " |", "|" + "---|" * (len(head) + 6 + len(extra))]
     for row, variant, cells in _groups(run):
@@ -85,7 +85,7 @@ def table_markdown(run: TableRun, command: str = "") -> str:
     outcome_rows = [(row, variant, _outcomes(cells)) for row, variant, cells in _groups(run)]
     names = list(dict.fromkeys(k for _, _, o in outcome_rows for k in o))
     if names:
-        lines += ["", "How the zero-shot episodes ended (fraction of each variant's episodes over its cells):", "",
+        lines += ["", "How the evaluated episodes on the target ended (fraction of each variant's episodes over its cells):", "",
                   "| " + " | ".join(head + ["variant", *names]) + " |", "|" + "---|" * (len(head) + 1 + len(names))]
         for row, variant, o in outcome_rows:
             if o:
@@ -135,7 +135,8 @@ def _wrap(text: str, chars: int, lines: int = 2) -> list[str]:
     return [line if len(line) <= chars else line[: chars - 1] + "…" for line in out]
 
 
-def _bar_chart(title: str, bars: list[tuple[str, float | None, float | None, float | None]], cells: int) -> str:
+def _bar_chart(title: str, bars: list[tuple[str, float | None, float | None, float | None]], cells: int,
+               axis: str = "zero-shot success") -> str:
     """An SVG bar chart: per bar (label, mean, std, the paper's mean), success on a 0-1 axis. Each
     bar's value is printed above it (a zero as a visible line on the axis with its "0.00"), the
     paper's mean is a red dash across the bar's slot with its number under the bar's label, and the
@@ -159,7 +160,7 @@ def _bar_chart(title: str, bars: list[tuple[str, float | None, float | None, flo
                      f'<text x="{left - 6}" y="{y(tick) + 4:.1f}" text-anchor="end" font-size="11">{tick:g}</text>')
     parts.append(f'<line x1="{left}" x2="{w - right}" y1="{y(0):.1f}" y2="{y(0):.1f}" stroke="#444"/>')
     parts.append(f'<text x="14" y="{top + plot_h / 2:.1f}" font-size="11" '
-                 f'transform="rotate(-90 14 {top + plot_h / 2:.1f})" text-anchor="middle">zero-shot success</text>')
+                 f'transform="rotate(-90 14 {top + plot_h / 2:.1f})" text-anchor="middle">{esc(axis)}</text>')
     chars = max(8, int(slot / 6.2))
     values = []  # drawn last, over the paper's dashes (their halo keeps them legible)
     for i, (label, mean, std, paper) in enumerate(bars):
@@ -303,10 +304,10 @@ def _html(run: TableRun, command: str = "") -> str:
             ref = run.table.paper.get((row, variant))
             bars.append((variant, float(np.mean(rates)) if rates else None, float(np.std(rates)) if rates else None,
                          ref[0] if ref else None))
-        charts.append(f'<div class="chart">{_bar_chart(row or run.table.title, bars, cells)}</div>')
+        charts.append(f'<div class="chart">{_bar_chart(row or run.table.title, bars, cells, run.table.success)}</div>')
     extra = _columns(run)
     has_row = any(c.row_label for c in run.cells)
-    head = (["row"] if has_row else []) + ["variant", "zero-shot success", "cells", "source's own success",
+    head = (["row"] if has_row else []) + ["variant", run.table.success, "cells", "source's own success",
                                             *(label for label, _ in extra), "per cell (seed/target: rate)", "paper"]
     numeric = {i for i, h in enumerate(head) if h not in ("row", "variant") and not h.startswith("per cell")}
     rows = []
@@ -329,24 +330,24 @@ def _html(run: TableRun, command: str = "") -> str:
         o_rows = [([(row, None)] if has_row else []) + [(variant, None)] + [(f"{o.get(k, 0.0):.2f}", o.get(k, 0.0))
                                                                              for k in names]
                   for row, variant, o in outcome_rows if o]
-        outcomes = ("<h2>How the zero-shot episodes ended</h2><p>The fraction of each variant's evaluation "
+        outcomes = ("<h2>How the evaluated episodes on the target ended</h2><p>The fraction of each variant's evaluation "
                     "episodes, over its cells, that ended each way.</p>"
                     + _html_table(o_head, o_rows, set(range(len(o_head) - len(names), len(o_head))), "outcomes"))
     failed = [c for c in run.cells if c.error]
     failures = ("<h2>Failed cells</h2><ul>" + "".join(f"<li><code>{esc(str(c.config.out))}</code>: {esc(c.error)}</li>"
                                                       for c in failed) + "</ul>") if failed else ""
     seeds = ", ".join(map(str, run.seeds))
-    prose = (f"Each cell is one run: a seed and a target, trained and evaluated zero-shot under the "
+    prose = (f"Each cell is one run: a seed and a target, trained and then evaluated on the target domain under the "
              f"<b>{esc(p.name)}</b> protocol: {esc(p.description.rstrip('.'))}. This table ran seeds {esc(seeds)} on "
              f"targets {esc(', '.join(map(str, targets)))}; {done} of its {len(run.cells)} cells are complete. "
-             f"A bar is the mean zero-shot success over a variant's complete cells, its whisker one standard "
+             f"A bar is the mean {esc(run.table.success)} over a variant's complete cells, its whisker one standard "
              f"deviation; the red dash is the paper's reported mean, where the paper has one.")
     cmd = f"<p>Command: <code>{esc(command)}</code></p>" if command else ""
     return ("<!doctype html><html lang='en'><head><meta charset='utf-8'>"
             "<meta name='viewport' content='width=device-width, initial-scale=1'><title>"
             + esc(run.table.title) + f"</title><style>{_STYLE}</style></head><body>"
             f"<h1>{esc(run.table.title)}</h1><p class='protocol'>{prose}</p>{cmd}"
-            "<h2>Zero-shot success</h2><div class='charts'>" + "".join(charts) + "</div>"
+            f"<h2>{esc(run.table.success[:1].upper() + run.table.success[1:])}</h2><div class='charts'>" + "".join(charts) + "</div>"
             + "<h2>Results</h2><p>Click a column's name to sort by it. The same numbers are in "
               "<code>table.md</code>, and each cell's in <code>cells.csv</code>.</p>"
             + _html_table(head, rows, numeric) + outcomes + failures

@@ -56,6 +56,9 @@ class Table:
     """The paper's (mean, std) per (row label, variant label)."""
     calibration: bool = False
     """Add the calibration rows: the source's own success and the shared-feature baseline."""
+    success: str = "zero-shot success"
+    """What a cell's success rate is, as the outputs head its column and chart (a table of methods
+    that adapt in the target domain, by RL or on its own demos, is not zero-shot)."""
 
 
 class Family:
