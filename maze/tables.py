@@ -243,8 +243,8 @@ for _table in (
           (Variant("target oracle", {"method": "target-oracle", **_MR_ORACLE_OBJECTIVE}, recipe="default"),
            Variant("default recipe", recipe="default"), Variant("ours-s", {"method": "ours-s"})),
           tuple({"setting": "MR", "maze": m} for m in ("umaze", "medium")),
-          {**{(f"MR {m}", v): PAPER_T2[("MR", m)]["ours-s"] for m in ("umaze", "medium")
-              for v in ("default recipe", "ours-s")}},
+          {(f"MR {m}", v): PAPER_T2[("MR", m)]["ours-s"] for m in ("umaze", "medium")
+           for v in ("default recipe", "ours-s")},
           success="success on the ant (zero-shot; the oracle on its own target-goal demos)"),
     Table("maze-recipes", "maze", "The recipes: the package's default against the paper's method",
           (Variant("default recipe", recipe="default"), Variant("paper recipe", recipe="paper")), _ROWS[:6]),
