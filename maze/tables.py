@@ -187,12 +187,6 @@ _ROWS = tuple({"setting": s, "maze": m} for s in ("O", "OA", "D", "MR") for m in
 _METHODS = tuple(Variant(m, {"method": m}) for m in ("ours", "ours-s", "gama"))
 
 
-#: The default recipe's objective on Maze-MR, which the target oracle keeps: a recipe's objective
-#: options are dropped when a column names another method (``xrobot.pipeline.recipes``), and the
-#: oracle is the default's ceiling only on the default's own model and objective.
-_MR_ORACLE_OBJECTIVE = {"align_loss": "mmd", "disc_grad_penalty": 1.0}
-
-
 def _paper_by_row(table: dict) -> dict:
     return {(f"{s} {m}", v): ref for (s, m), row in table.items() for v, ref in row.items()}
 
@@ -240,7 +234,7 @@ for _table in (
     Table("maze-mr", "maze", "Maze-MR (point -> ant): the default recipe beside its ceiling, the target oracle "
                              "(the same model and options trained on the ant's own target-goal demos), and the "
                              "paper's ours-s",
-          (Variant("target oracle", {"method": "target-oracle", **_MR_ORACLE_OBJECTIVE}, recipe="default"),
+          (Variant("target oracle", {"method": "target-oracle"}, recipe="default"),
            Variant("default recipe", recipe="default"), Variant("ours-s", {"method": "ours-s"})),
           tuple({"setting": "MR", "maze": m} for m in ("umaze", "medium")),
           {(f"MR {m}", v): PAPER_T2[("MR", m)]["ours-s"] for m in ("umaze", "medium")

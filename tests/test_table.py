@@ -317,3 +317,21 @@ def test_the_maze_mr_oracle_is_the_default_recipe_on_the_ants_own_demos(tmp_path
         assert differ == set(), differ
         assert default.align_loss == "mmd" and default.width == 256  # the recipe's objective, the CPU's width
         assert table.paper[(f"MR {maze}", "default recipe")] == table.paper[(f"MR {maze}", "ours-s")]
+
+
+def test_a_recipe_keeps_its_objective_for_the_method_that_trains_it():
+    """``--method target-oracle`` under a recipe whose method is ``ours-s`` (the oracle's
+    ``objective_of``) keeps the recipe's objective options, as a run by hand of the table's oracle
+    does; a method with another objective (gama) drops them for its own defaults."""
+    from maze.recipes import RECIPES
+    from maze.transfer import MazeTransferConfig
+    from xrobot.pipeline.recipes import apply_recipe
+
+    given = {"setting": "MR", "maze": "umaze"}
+    default = apply_recipe(MazeTransferConfig, RECIPES, "default", given)
+    oracle = apply_recipe(MazeTransferConfig, RECIPES, "default", {**given, "method": "target-oracle"})
+    gama = apply_recipe(MazeTransferConfig, RECIPES, "default", {**given, "method": "gama"})
+    assert default.method == "ours-s" and default.align_loss == "mmd" and default.disc_grad_penalty == 1.0
+    assert (oracle.align_loss, oracle.disc_grad_penalty) == (default.align_loss, default.disc_grad_penalty)
+    fresh = MazeTransferConfig()
+    assert (gama.align_loss, gama.disc_grad_penalty) == (fresh.align_loss, fresh.disc_grad_penalty)

@@ -45,6 +45,10 @@ class Method:
     reads_target_demos: ClassVar[bool] = False
     """Whether it trains on the target domain's target-task demos (a calibration row, the target
     oracle; a transfer method never does): the domain then collects and loads them."""
+    objective_of: ClassVar[str | None] = None
+    """The method whose objective this one trains, where it trains another's (the target oracle
+    trains ``ours-s``'s on other data): a recipe's objective options stay with it as with that
+    method (:func:`xrobot.pipeline.recipes.apply_recipe`)."""
     resumable: ClassVar[bool] = False
     """Whether its alignment is saved per epoch and as ``aligned.pt`` (resume, ``--align-from``)."""
 

@@ -48,6 +48,14 @@ class Recipe:
     defaults, ``--quick`` and the typed flags; the recipe reads only the options it depends on)."""
 
 
+def _objective(method: str) -> str:
+    """The method whose objective ``method`` trains (:attr:`~xrobot.methods.base.Method.objective_of`;
+    itself for most, and for a name no method has, which validation refuses later)."""
+    from xrobot.methods import get_method, method_names
+
+    return (get_method(method).objective_of or method) if method in method_names() else method
+
+
 def apply_recipe(cls: type, recipes: dict[str, Recipe], name: str, given: dict[str, Any],
                  bundle: dict[str, Any] | None = None):
     """``cls(...)`` (a run config) with recipe ``name`` of ``recipes`` applied under ``bundle``
@@ -60,7 +68,7 @@ def apply_recipe(cls: type, recipes: dict[str, Recipe], name: str, given: dict[s
     values = recipes[name].values(cls(**chosen))
     overridden = sorted(k for k, v in values.items() if k in chosen and chosen[k] != v)
     method = chosen.get("method", values.get("method", cls().method))
-    if "method" in values and method != values["method"]:
+    if "method" in values and _objective(method) != _objective(values["method"]):
         values = {k: v for k, v in values.items() if k not in objective_options(cls)}
     if method in method_names():  # (an unknown method is refused by the config's validation)
         # (the method itself is the recipe's choice, whichever method's options list names it)

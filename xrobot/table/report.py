@@ -136,7 +136,7 @@ def _wrap(text: str, chars: int, lines: int = 2) -> list[str]:
 
 
 def _bar_chart(title: str, bars: list[tuple[str, float | None, float | None, float | None]], cells: int,
-               axis: str = "zero-shot success") -> str:
+               axis: str) -> str:
     """An SVG bar chart: per bar (label, mean, std, the paper's mean), success on a 0-1 axis. Each
     bar's value is printed above it (a zero as a visible line on the axis with its "0.00"), the
     paper's mean is a red dash across the bar's slot with its number under the bar's label, and the

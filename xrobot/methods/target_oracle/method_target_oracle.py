@@ -27,6 +27,7 @@ class TargetOracleMethod(LatentMethod):
     """``ours-s`` trained and adapted with the target domain's target-task demos."""
 
     names = ("target-oracle",)
+    objective_of = ORACLE_ARCHITECTURE
     run_options = frozenset()  # its alignment holds the target task: never reused by a transfer
     reads_target_demos = True
 
